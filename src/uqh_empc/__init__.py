@@ -14,8 +14,16 @@ __version__ = "0.1.0"
 _LAZY = {
     "seed_config": "uqh_empc.config",
     "load_config": "uqh_empc.config",
+    "config_from_dict": "uqh_empc.config",
     "Config": "uqh_empc.config",
     "ConfigError": "uqh_empc.config",
+    "QuadrotorParams": "uqh_empc.params",
+    "mix": "uqh_empc.mixer",
+    "attitude_modes": "uqh_empc.pwa",
+    "altitude_modes": "uqh_empc.pwa",
+    "condense": "uqh_empc.mpc",
+    "ParameterLayout": "uqh_empc.mpc",
+    "OnlineMPC": "uqh_empc.online",
 }
 
 __all__ = ["__version__", *_LAZY]

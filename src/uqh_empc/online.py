@@ -1,0 +1,250 @@
+"""The online reference controller: the condensed QP of :func:`uqh_empc.mpc.condense`, solved by OSQP.
+
+Every explicit table is checked against this solver (section 5.9: eps_abs = eps_rel = 1e-9,
+polishing on). The QP is built by :func:`~uqh_empc.mpc.condense` only, so the table and the
+reference can never solve different problems.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import IntEnum
+
+import numpy as np
+
+from uqh_empc._refine import refine
+from uqh_empc.config import Config
+from uqh_empc.mpc import condense
+
+__all__ = ["OsqpSettings", "OnlineStatus", "OnlineSolution", "OnlineSolveError", "OnlineMPC"]
+
+
+@dataclass(frozen=True)
+class OsqpSettings:
+    """OSQP settings of the reference solver (names as in OSQP >= 1.0).
+
+    Attributes
+    ----------
+    eps_abs, eps_rel : float
+        Absolute and relative termination tolerances.
+    polishing : bool
+        Solution polishing (an active-set refinement; makes the solution exact to
+        rounding when the active set is identified).
+    warm_starting : bool
+        Start each solve from the previous solution.
+    max_iter : int
+        ADMM iteration limit.
+    polish_refine_iter : int
+        Iterative-refinement steps of the polishing.
+    refine : bool
+        When OSQP's polishing fails (at points where the active rows are linearly
+        dependent, which the condensed MPC QPs have in full-dimensional sets), refine the
+        ADMM solution by an active-set solve that tolerates dependent rows and accept it
+        only if it passes the KKT conditions (:mod:`uqh_empc._refine`).
+    """
+
+    eps_abs: float = 1e-9
+    eps_rel: float = 1e-9
+    polishing: bool = True
+    warm_starting: bool = True
+    max_iter: int = 200_000
+    polish_refine_iter: int = 10
+    refine: bool = True
+
+    def __post_init__(self) -> None:
+        for name in ("eps_abs", "eps_rel"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.0 < value < 1.0:
+                raise ValueError(f"OsqpSettings.{name} must be a float in (0, 1); got {value!r}")
+        for name in ("max_iter", "polish_refine_iter"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f"OsqpSettings.{name} must be a positive integer; got {value!r}")
+        for name in ("polishing", "warm_starting", "refine"):
+            if not isinstance(getattr(self, name), bool):
+                raise TypeError(f"OsqpSettings.{name} must be a bool")
+
+    def as_dict(self) -> dict:
+        """Keyword arguments for ``osqp.OSQP.setup`` (verbose off)."""
+        return {
+            "eps_abs": self.eps_abs,
+            "eps_rel": self.eps_rel,
+            "polishing": self.polishing,
+            "warm_starting": self.warm_starting,
+            "max_iter": self.max_iter,
+            "polish_refine_iter": self.polish_refine_iter,
+            "verbose": False,
+        }
+
+
+class OnlineStatus(IntEnum):
+    """Outcome of one online solve."""
+
+    SOLVED = 0
+    SOLVED_INACCURATE = 1
+    MAX_ITER_REACHED = 2
+    INFEASIBLE = 3
+    FAILED = 4
+
+
+def _status(status_val: int) -> OnlineStatus:
+    from osqp import SolverStatus
+
+    if status_val == SolverStatus.OSQP_SOLVED:
+        return OnlineStatus.SOLVED
+    if status_val == SolverStatus.OSQP_SOLVED_INACCURATE:
+        return OnlineStatus.SOLVED_INACCURATE
+    if status_val == SolverStatus.OSQP_MAX_ITER_REACHED:
+        return OnlineStatus.MAX_ITER_REACHED
+    if status_val in (
+        SolverStatus.OSQP_PRIMAL_INFEASIBLE,
+        SolverStatus.OSQP_PRIMAL_INFEASIBLE_INACCURATE,
+        SolverStatus.OSQP_DUAL_INFEASIBLE,
+        SolverStatus.OSQP_DUAL_INFEASIBLE_INACCURATE,
+    ):
+        return OnlineStatus.INFEASIBLE
+    return OnlineStatus.FAILED
+
+
+@dataclass(frozen=True, eq=False)
+class OnlineSolution:
+    """One online solve.
+
+    Attributes
+    ----------
+    z : (n_z,) ndarray
+        ``[du0, du1, ..., eps]`` (read-only; NaN unless the status is a solved one).
+    status : OnlineStatus
+    polished : bool
+        Whether OSQP's polishing succeeded.
+    refined : bool
+        Whether the KKT-verified active-set refinement replaced the ADMM solution
+        (only tried when polishing did not succeed).
+    iterations : int
+        ADMM iterations.
+    objective : float
+        ``1/2 z'Hz + (f + F theta)'z`` (constant terms of the MPC cost excluded).
+    """
+
+    z: np.ndarray
+    status: OnlineStatus
+    polished: bool
+    refined: bool
+    iterations: int
+    objective: float = field(default=float("nan"))
+
+
+class OnlineSolveError(RuntimeError):
+    """The online QP could not be solved to the requested accuracy."""
+
+
+class OnlineMPC:
+    """OSQP on the condensed QP of one mode; warm-started across calls.
+
+    Parameters
+    ----------
+    config : Config
+    loop : {"attitude", "altitude"}
+    mode : int
+        1-based mode number.
+    settings : OsqpSettings, optional
+
+    Attributes
+    ----------
+    problem : mpt.MPQP
+        The condensed QP (from :func:`uqh_empc.mpc.condense`).
+    layout : ParameterLayout
+    """
+
+    def __init__(self, config: Config, loop: str, mode: int, settings: OsqpSettings | None = None) -> None:
+        import osqp
+        import scipy.sparse as sp
+
+        self.settings = OsqpSettings() if settings is None else settings
+        if not isinstance(self.settings, OsqpSettings):
+            raise TypeError(f"settings must be an OsqpSettings; got {type(settings).__name__}")
+        self.problem, self.layout = condense(config, loop, mode)
+        self.loop = loop
+        self.mode = int(mode)
+        prob = self.problem
+        self._solver = osqp.OSQP()
+        self._lower = np.full(prob.n_constraints, -np.inf)
+        self._solver.setup(
+            sp.triu(sp.csc_matrix(prob.H), format="csc"),
+            np.array(prob.f + prob.F @ (0.5 * (prob.theta_lo + prob.theta_hi))),
+            sp.csc_matrix(prob.G),
+            self._lower,
+            np.array(prob.w + prob.S @ (0.5 * (prob.theta_lo + prob.theta_hi))),
+            **self.settings.as_dict(),
+        )
+
+    def _theta(self, theta) -> np.ndarray:
+        try:
+            array = np.array(theta, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise TypeError(f"theta must be a real array of shape ({self.layout.n_theta},)") from exc
+        if array.shape != (self.layout.n_theta,):
+            raise ValueError(f"theta must have shape ({self.layout.n_theta},); got {array.shape}")
+        if not np.all(np.isfinite(array)):
+            bad = int(np.flatnonzero(~np.isfinite(array))[0])
+            raise ValueError(f"theta must be finite; component {bad} ({self.layout.names[bad]}) is {array[bad]}")
+        return array
+
+    def solve(self, theta) -> OnlineSolution:
+        """Solve the QP at ``theta``.
+
+        Parameters
+        ----------
+        theta : (n_theta,) array_like
+            Parameter in the order of ``layout.names``; it is not clipped to the box.
+
+        Returns
+        -------
+        OnlineSolution
+
+        Raises
+        ------
+        ValueError
+            If ``theta`` has the wrong shape or a non-finite entry.
+        """
+        theta = self._theta(theta)
+        prob = self.problem
+        q = prob.f + prob.F @ theta
+        b = prob.w + prob.S @ theta
+        self._solver.update(q=q, u=b)
+        result = self._solver.solve(raise_error=False)
+        status = _status(result.info.status_val)
+        solved = status in (OnlineStatus.SOLVED, OnlineStatus.SOLVED_INACCURATE)
+        z = np.array(result.x, dtype=np.float64) if solved else np.full(prob.n_z, np.nan)
+        polished = bool(result.info.status_polish == 1)
+        refined = False
+        if status == OnlineStatus.SOLVED and not polished and self.settings.refine:
+            better = refine(prob.H, q, prob.G, b, z)
+            if better is not None:
+                z, refined = better, True
+        z.setflags(write=False)
+        return OnlineSolution(
+            z=z,
+            status=status,
+            polished=polished,
+            refined=refined,
+            iterations=int(result.info.iter),
+            objective=prob.objective(z, theta) if solved else float("nan"),
+        )
+
+    def first_move(self, theta) -> np.ndarray:
+        """The first input move ``du0`` ``(n_u,)`` at ``theta``; apply ``u = u_prev + du0``.
+
+        Raises
+        ------
+        ValueError
+            If ``theta`` has the wrong shape or a non-finite entry.
+        OnlineSolveError
+            If OSQP does not report ``solved``.
+        """
+        solution = self.solve(theta)
+        if solution.status != OnlineStatus.SOLVED:
+            raise OnlineSolveError(
+                f"OSQP did not solve the {self.loop} mode {self.mode} QP: {solution.status.name}"
+            )
+        return np.array(solution.z[self.layout.du0_slice])
