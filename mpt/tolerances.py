@@ -25,9 +25,9 @@ class Tolerances:
         A half-space row whose coefficient vector has a norm below this is a
         constant (sign) test instead of a hyperplane.
     licq_pivot : float
-        Relative pivot threshold of the Cholesky factorisation of the active
-        rows' Gram matrix ``M_A M_A'``; a smaller pivot means the active rows are
-        linearly dependent (LICQ fails).
+        Relative residual of an active dual row ``M_i`` (``M = G R^{-1}``) after
+        orthogonalisation against the other active rows; a smaller residual
+        means the active rows are linearly dependent (LICQ fails).
     min_radius : float
         Chebyshev radius (normalised units) below which a region is treated as
         lower-dimensional and is not stored.
@@ -58,7 +58,7 @@ class Tolerances:
     """
 
     zero_row: float = 1e-11
-    licq_pivot: float = 1e-10
+    licq_pivot: float = 1e-9
     min_radius: float = 1e-8
     feasibility: float = 1e-10
     redundancy: float = 1e-10

@@ -1,0 +1,198 @@
+"""Verification of a partition against an online QP and its own invariants: :func:`check_partition`."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from mpt.oracle import QPOracle
+from mpt.partition import Partition
+from mpt.problem import MPQP
+
+
+@dataclass(frozen=True)
+class CheckReport:
+    """Outcome of :func:`check_partition`.
+
+    Attributes
+    ----------
+    n_samples : int
+        Parameters sampled (uniform in the box, plus any extra points given).
+    n_feasible : int
+        Samples at which the online QP is feasible.
+    holes : int
+        Feasible samples in no region.
+    overlaps : int
+        Samples strictly inside (beyond the facet tolerance) two or more regions.
+    spurious : int
+        Samples located in a region although the online QP is infeasible there.
+    max_error : float
+        max over located feasible samples of ``|z_table - z_qp|_inf``.
+    max_error_relative : float
+        The same, divided by ``1 + |z_qp|_inf``.
+    worst_theta : (n_theta,) ndarray or None
+        Parameter of the largest error.
+    max_kkt : float
+        Largest scaled KKT residual over the regions' Chebyshev centres.
+    worst_kkt_region : int
+        Region of that residual (-1 without regions).
+    oracle : str
+        Online solver used.
+    oracle_failures : int
+        Samples where the oracle reported neither a solution nor infeasibility reliably.
+    """
+
+    n_samples: int
+    n_feasible: int
+    holes: int
+    overlaps: int
+    spurious: int
+    max_error: float
+    max_error_relative: float
+    worst_theta: np.ndarray | None
+    max_kkt: float
+    worst_kkt_region: int
+    oracle: str
+    oracle_failures: int = 0
+    errors: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False)
+
+    def passed(self, error_tol: float = 1e-7, kkt_tol: float = 1e-7) -> bool:
+        """True when there are no holes, overlaps or spurious points and the errors are within tolerance."""
+        return (
+            self.holes == 0
+            and self.overlaps == 0
+            and self.spurious == 0
+            and self.max_error <= error_tol
+            and self.max_kkt <= kkt_tol
+        )
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            "n_samples": self.n_samples,
+            "n_feasible": self.n_feasible,
+            "holes": self.holes,
+            "overlaps": self.overlaps,
+            "spurious": self.spurious,
+            "max_error": self.max_error,
+            "max_error_relative": self.max_error_relative,
+            "worst_theta": None if self.worst_theta is None else self.worst_theta.tolist(),
+            "max_kkt": self.max_kkt,
+            "worst_kkt_region": self.worst_kkt_region,
+            "oracle": self.oracle,
+            "oracle_failures": self.oracle_failures,
+        }
+
+
+def check_partition(
+    problem: MPQP,
+    partition: Partition,
+    n_samples: int,
+    rng: np.random.Generator,
+    oracle: str = "daqp",
+    extra_points: np.ndarray | None = None,
+) -> CheckReport:
+    """Compare a partition with a tight online QP at sampled parameters and check its invariants.
+
+    Parameters
+    ----------
+    problem : MPQP
+        The problem the partition claims to solve.
+    partition : Partition
+    n_samples : int
+        Uniform samples in the parameter box.
+    rng : numpy.random.Generator
+        Source of the samples (seed it for reproducible checks).
+    oracle : {"daqp", "clarabel", "osqp"}
+        The online solver.
+    extra_points : (P, n_theta) array_like, optional
+        More parameters to check (e.g. closed-loop trajectories, facet neighbourhoods).
+
+    Returns
+    -------
+    CheckReport
+    """
+    if not isinstance(problem, MPQP):
+        raise TypeError(f"problem must be an mpt.MPQP; got {type(problem).__name__}")
+    if not isinstance(partition, Partition):
+        raise TypeError(f"partition must be an mpt.Partition; got {type(partition).__name__}")
+    if not isinstance(rng, np.random.Generator):
+        raise TypeError(f"rng must be a numpy.random.Generator; got {type(rng).__name__}")
+    if isinstance(n_samples, bool) or not isinstance(n_samples, (int, np.integer)) or n_samples < 0:
+        raise ValueError(f"n_samples must be a non-negative integer; got {n_samples!r}")
+    theta = rng.uniform(problem.theta_lo, problem.theta_hi, size=(int(n_samples), problem.n_theta))
+    if extra_points is not None:
+        extra = np.asarray(extra_points, dtype=float).reshape(-1, problem.n_theta)
+        theta = np.vstack([theta, np.clip(extra, problem.theta_lo, problem.theta_hi)])
+    qp = QPOracle(problem, oracle)
+    z_qp = np.full((theta.shape[0], problem.n_z), np.nan)
+    feasible = np.zeros(theta.shape[0], dtype=bool)
+    for i, t in enumerate(theta):
+        sol = qp.solve(t)
+        feasible[i] = sol.solved
+        if sol.solved:
+            z_qp[i] = sol.z
+    first, inner = partition.locate_all(theta)
+    located = first >= 0
+    z_tab = partition.evaluate_in(first, theta)
+    ok = located & feasible
+    err = np.zeros(theta.shape[0])
+    err[ok] = np.max(np.abs(z_tab[ok] - z_qp[ok]), axis=1)
+    rel = np.zeros(theta.shape[0])
+    rel[ok] = err[ok] / (1.0 + np.max(np.abs(z_qp[ok]), axis=1))
+    worst = int(np.argmax(err)) if ok.any() else -1
+    kkt, worst_region = kkt_residuals(problem, partition)
+    return CheckReport(
+        n_samples=int(theta.shape[0]),
+        n_feasible=int(feasible.sum()),
+        holes=int(np.count_nonzero(feasible & ~located)),
+        overlaps=int(np.count_nonzero(inner >= 2)),
+        spurious=int(np.count_nonzero(located & ~feasible)),
+        max_error=float(err.max()) if ok.any() else 0.0,
+        max_error_relative=float(rel.max()) if ok.any() else 0.0,
+        worst_theta=theta[worst].copy() if worst >= 0 else None,
+        max_kkt=float(kkt.max()) if kkt.size else 0.0,
+        worst_kkt_region=int(worst_region),
+        oracle=oracle,
+        errors=err,
+    )
+
+
+def kkt_residuals(problem: MPQP, partition: Partition) -> tuple[np.ndarray, int]:
+    """Scaled KKT residual of every region's laws at its Chebyshev centre.
+
+    The residual is the largest of: stationarity ``|Hz + f + F theta + G_A' lambda|``
+    (relative to the magnitude of its terms), primal infeasibility of any row,
+    the slack of the active rows and negative multipliers (relative to
+    ``1 + |rhs|`` and ``1 + |lambda|``).
+
+    Returns
+    -------
+    residuals : (N,) ndarray
+    worst : int
+        Region of the largest residual, -1 without regions.
+    """
+    N = len(partition)
+    out = np.zeros(N)
+    H, G = problem.H, problem.G
+    for r in range(N):
+        reg = partition.region(r)
+        theta = reg.centre
+        z = reg.evaluate(theta)
+        lam = reg.multipliers(theta)
+        act = list(reg.active_set)
+        q = problem.f + problem.F @ theta
+        grad = H @ z + q + (G[act].T @ lam if act else 0.0)
+        scale = 1.0 + np.max(np.abs(H @ z)) + np.max(np.abs(q)) + (np.max(np.abs(G[act].T @ lam)) if act else 0.0)
+        rhs = problem.w + problem.S @ theta
+        slack = rhs - G @ z if G.shape[0] else np.zeros(0)
+        row_scale = 1.0 + np.abs(rhs) + (np.abs(G) @ np.abs(z) if G.shape[0] else 0.0)
+        terms = [np.max(np.abs(grad)) / scale]
+        if slack.size:
+            terms.append(float(np.max(np.maximum(-slack, 0.0) / row_scale)))
+        if act:
+            terms.append(float(np.max(np.abs(slack[act]) / row_scale[act])))
+            terms.append(float(np.max(np.maximum(-lam, 0.0)) / (1.0 + np.max(np.abs(lam)))))
+        out[r] = max(terms)
+    return out, (int(np.argmax(out)) if N else -1)

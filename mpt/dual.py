@@ -1,0 +1,260 @@
+r"""The mpQP in dual (least-distance) form and the per-active-set kernel.
+
+With ``H = R'R``, the substitution ``u = R z + R^{-T}(f + F theta)`` turns the mpQP
+into the least-distance problem ``min 1/2 |u|^2  s.t.  M u <= d(theta)`` with
+``M = G R^{-1}`` and ``d(theta) = w + S theta + G H^{-1}(f + F theta)``. For an
+active set ``A`` everything the solver needs is affine in the (normalised)
+parameter and costs one small orthogonalisation ``M_A = L Q`` of the active dual
+rows -- whose failure (a row in the span of the others) is the LICQ test:
+
+.. math::
+
+    W = L^{-1} d_A(\vartheta),\quad
+    \lambda_A = -L^{-\top} W, \quad
+    \mu_I = d_I(\vartheta) - M_I Q^\top W, \quad
+    z = z_f(\vartheta) + R^{-1} Q^\top W,
+
+with ``z_f = -H^{-1}(f + F theta)``. Working with ``Q`` and ``L`` instead of the
+Gram matrix ``M M'`` keeps the condition number unsquared, and recovering ``z``
+through ``R^{-1}`` instead of ``H^{-1}`` keeps nearly singular Hessians usable.
+The critical region is ``{lambda_A >= 0, mu_I >= 0} ∩ box``; the native kernel
+builds its normalised half-spaces, tests them with one Chebyshev LP and
+removes the redundant ones.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass
+
+import numpy as np
+
+from mpt import native
+from mpt.normalization import Normalization
+from mpt.problem import MPQP
+from mpt.status import CandidateStatus
+from mpt.tolerances import Tolerances
+
+FLAG_MINIMAL = 1
+
+
+@dataclass(frozen=True, eq=False)
+class DualForm:
+    """The normalised mpQP in dual form (all arrays C-contiguous float64).
+
+    Parameters
+    ----------
+    M : (m, n_z) ndarray
+        Dual rows ``G R^{-1}`` (``H = R'R``).
+    Mnorm : (m,) ndarray
+        Their norms.
+    D : (m, n + 1) ndarray
+        Right-hand side law ``d = D [vartheta; 1]``.
+    Rinv : (n_z, n_z) ndarray
+        ``R^{-1}`` (upper triangular).
+    Zf : (n_z, n + 1) ndarray
+        Unconstrained optimiser law.
+    dnorm : (m,) ndarray
+        Row norms of ``D``, the scale references of the constant-row tests.
+    incompatible : tuple of int
+        Bitmask per row of the rows it can never be active together with
+        (parallel or anti-parallel dual rows).
+    """
+
+    M: np.ndarray
+    Mnorm: np.ndarray
+    D: np.ndarray
+    Rinv: np.ndarray
+    Zf: np.ndarray
+    dnorm: np.ndarray
+    incompatible: tuple[int, ...]
+
+    @property
+    def m(self) -> int:
+        return self.M.shape[0]
+
+    @property
+    def n(self) -> int:
+        return self.D.shape[1] - 1
+
+    @property
+    def n_z(self) -> int:
+        return self.M.shape[1]
+
+    def digest(self) -> str:
+        """A content hash (used to cache the native problem in executor workers)."""
+        h = hashlib.sha256()
+        for a in (self.M, self.D, self.Rinv, self.Zf):
+            h.update(np.ascontiguousarray(a).tobytes())
+        return h.hexdigest()
+
+
+def build_dual(problem: MPQP, normalization: Normalization, tolerances: Tolerances) -> DualForm:
+    """Form the dual data of ``problem`` in the unit-box coordinates of ``normalization``."""
+    from scipy.linalg import solve_triangular
+
+    free = normalization.free
+    c, s = normalization.center, normalization.scale
+    f_n = problem.f + problem.F @ c
+    F_n = problem.F[:, free] * s[free]
+    w_n = problem.w + problem.S @ c
+    S_n = problem.S[:, free] * s[free]
+    L = np.linalg.cholesky(problem.H)  # H = L L' = R'R with R = L'
+    Rinv = solve_triangular(L.T, np.eye(problem.n_z), lower=False)
+    G = problem.G
+    M = solve_triangular(L, G.T, lower=True).T if G.shape[0] else np.zeros((0, problem.n_z))
+    Mnorm = np.sqrt(np.sum(M * M, axis=1))
+    # z_f = -H^{-1}(f + F theta) = -R^{-1} R^{-T} (f + F theta)
+    Zf = -Rinv @ solve_triangular(L, np.column_stack([F_n, f_n]), lower=True)
+    D = np.column_stack([S_n, w_n]) - G @ Zf
+    dnorm = np.sqrt(np.sum(D * D, axis=1))
+    incompatible = _incompatible_pairs(M, Mnorm, tolerances)
+    arrays = [np.ascontiguousarray(a, dtype=np.float64) for a in (M, Mnorm, D, Rinv, Zf, dnorm)]
+    for a in arrays:
+        a.setflags(write=False)
+    return DualForm(*arrays, incompatible=incompatible)
+
+
+def _incompatible_pairs(M: np.ndarray, Mnorm: np.ndarray, tolerances: Tolerances) -> tuple[int, ...]:
+    """Rows whose dual rows are parallel or anti-parallel are never active together (LICQ)."""
+    m = M.shape[0]
+    masks = [0] * m
+    nz = np.flatnonzero(Mnorm > 0)
+    if nz.size:
+        U = M[nz] / Mnorm[nz, None]
+        cos = np.clip(U @ U.T, -1.0, 1.0)
+        close = np.sqrt(np.maximum(1.0 - cos * cos, 0.0)) <= tolerances.licq_pivot
+        for a, i in enumerate(nz):
+            mask = 0
+            for b in np.flatnonzero(close[a]):
+                if b != a:
+                    mask |= 1 << int(nz[b])
+            masks[int(i)] = mask
+    return tuple(masks)
+
+
+@dataclass
+class CandidateBatch:
+    """Results of evaluating candidate active sets (one entry per candidate).
+
+    Attributes
+    ----------
+    status : (c,) int ndarray
+        :class:`mpt.status.CandidateStatus` codes.
+    centres : (c, n) ndarray
+        Chebyshev centres (meaningful for FULL and LOWER).
+    radii : (c,) ndarray
+    rows : list of (q_i, n + 1) ndarray or None
+        Normalised half-spaces ``[a, b]`` (``a' vartheta <= b``) of full regions.
+    row_ids : list of (q_i,) int ndarray or None
+        Row identifiers: ``< m`` a constraint (multiplier row if active, slack
+        row otherwise), ``m + j`` the upper and ``m + n + j`` the lower box face.
+    lambdas, laws : list of ndarray or None
+        Multiplier law ``(|A|, n + 1)`` and optimiser law ``(n_z, n + 1)`` of full regions.
+    aux : list of tuple of int
+        For full regions: constraint rows identical to a kept facet (the walk
+        crosses them as well); for WEAK candidates: the identically-zero rows
+        whose lexicographic sign rejects the set (the walk toggles them); for
+        LICQ failures: the rows of the linear dependency found (the walk
+        removes one of them).
+    stats : (4,) int ndarray
+        LPs solved, LP iterations, LP failures, unused.
+    """
+
+    status: np.ndarray
+    centres: np.ndarray
+    radii: np.ndarray
+    rows: list
+    row_ids: list
+    lambdas: list
+    laws: list
+    aux: list
+    stats: np.ndarray
+
+
+class Evaluator:
+    """Evaluates candidate active sets with the native kernel (one per process)."""
+
+    def __init__(self, dual: DualForm, tolerances: Tolerances, max_lp_iterations: int) -> None:
+        self.dual = dual
+        self._lib = native.library()
+        m, n, nz = dual.m, dual.n, dual.n_z
+        self._problem = native.Problem(
+            m=m,
+            n=n,
+            nz=nz,
+            M=native.ptr(dual.M),
+            Mnorm=native.ptr(dual.Mnorm),
+            D=native.ptr(dual.D),
+            Rinv=native.ptr(dual.Rinv),
+            Zf=native.ptr(dual.Zf),
+            dnorm=native.ptr(dual.dnorm),
+            tol_zero=tolerances.zero_row,
+            tol_licq=tolerances.licq_pivot,
+            tol_radius=tolerances.min_radius,
+            tol_feas=tolerances.feasibility,
+            tol_red=tolerances.redundancy,
+            tol_dup=tolerances.hyperplane,
+            max_lp_iter=max_lp_iterations,
+        )
+        self._dwork = np.zeros(self._lib.mpt_work_doubles(m, n, nz))
+        self._iwork = np.zeros(self._lib.mpt_work_ints(m, n, nz), dtype=np.intc)
+
+    def evaluate(self, active_sets: list[tuple[int, ...]], minimal: bool = True) -> CandidateBatch:
+        """Evaluate each active set (sorted row indices) and return the batch results."""
+        dual = self.dual
+        m, n, nz = dual.m, dual.n, dual.n_z
+        R, n1 = m + 2 * n, n + 1
+        c = len(active_sets)
+        offsets = np.zeros(c + 1, dtype=np.intc)
+        offsets[1:] = np.cumsum([len(a) for a in active_sets])
+        indices = np.fromiter((i for a in active_sets for i in a), dtype=np.intc, count=int(offsets[-1]))
+        status = np.zeros(c, dtype=np.intc)
+        centres = np.zeros((c, n))
+        radii = np.zeros(c)
+        n_rows = np.zeros(c, dtype=np.intc)
+        row_ids = np.zeros((c, R), dtype=np.intc)
+        rows = np.zeros((c, R, n1))
+        lams = np.zeros((c, nz, n1))
+        zs = np.zeros((c, nz, n1))
+        n_aux = np.zeros(c, dtype=np.intc)
+        aux = np.zeros((c, R), dtype=np.intc)
+        stats = np.zeros(4, dtype=np.longlong)
+        self._lib.mpt_evaluate_batch(
+            self._problem, c, native.ptr(offsets, native.ctypes.c_int), native.ptr(indices, native.ctypes.c_int),
+            FLAG_MINIMAL if minimal else 0,
+            native.ptr(status, native.ctypes.c_int), native.ptr(centres), native.ptr(radii),
+            native.ptr(n_rows, native.ctypes.c_int), native.ptr(row_ids, native.ctypes.c_int), native.ptr(rows),
+            native.ptr(lams), native.ptr(zs), native.ptr(n_aux, native.ctypes.c_int), native.ptr(aux, native.ctypes.c_int),
+            native.ptr(self._dwork), native.ptr(self._iwork, native.ctypes.c_int),
+            native.ptr(stats, native.ctypes.c_longlong),
+        )  # fmt: skip
+        out_rows: list = [None] * c
+        out_ids: list = [None] * c
+        out_lams: list = [None] * c
+        out_laws: list = [None] * c
+        for i in np.flatnonzero(status == CandidateStatus.FULL):
+            q = int(n_rows[i])
+            k = len(active_sets[i])
+            out_rows[i] = rows[i, :q].copy()
+            out_ids[i] = row_ids[i, :q].copy()
+            out_lams[i] = lams[i, :k].copy()
+            out_laws[i] = zs[i].copy()
+        out_aux = [tuple(int(j) for j in aux[i, : n_aux[i]]) for i in range(c)]
+        return CandidateBatch(status, centres, radii, out_rows, out_ids, out_lams, out_laws, out_aux, stats)
+
+
+_worker_cache: dict[str, Evaluator] = {}
+
+
+def evaluate_task(
+    dual: DualForm, tolerances: Tolerances, max_lp_iterations: int, active_sets: list[tuple[int, ...]]
+) -> CandidateBatch:
+    """Executor task: evaluate a chunk of candidates (the evaluator is cached per worker)."""
+    key = dual.digest() + repr(tolerances) + str(max_lp_iterations)
+    evaluator = _worker_cache.get(key)
+    if evaluator is None:
+        _worker_cache.clear()
+        evaluator = Evaluator(dual, tolerances, max_lp_iterations)
+        _worker_cache[key] = evaluator
+    return evaluator.evaluate(active_sets)

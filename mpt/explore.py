@@ -1,0 +1,418 @@
+"""Exploration of the optimal active sets of an mpQP: :func:`solve_mpqp`.
+
+The walk starts from the active set optimal at a point of the box and moves
+to neighbouring active sets that add or remove one constraint. With the
+default ``"facet"`` strategy a full-dimensional region is left only across its
+facets (the constraint that defines a facet is added if its slack defines it,
+removed if its multiplier does); around degenerate active sets -- non-empty
+but lower-dimensional regions, LICQ failures, identically-zero multipliers --
+every add/remove neighbour is tried (the ``"combinatorial"`` strategy does that
+everywhere, as ParametricDAQP does). After the walk, a coverage repair probes
+beyond every facet whose neighbour was not found optimal and resumes from
+what the online QP finds there.
+
+Explored active sets live in a hash map of bitmasks. Candidates are evaluated
+in rounds of ``settings.chunk_size``; an ``executor`` spreads a round over
+workers in tasks of ``settings.task_size``, and the rounds do not depend on the
+executor, so the partition (regions and their order) is identical whatever it is.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import Counter, deque
+from concurrent.futures import Executor
+
+import numpy as np
+
+from mpt.lp import facet_centre
+from mpt.dual import CandidateBatch, DualForm, Evaluator, build_dual, evaluate_task
+from mpt.normalization import Normalization
+from mpt.oracle import QPOracle
+from mpt.partition import Partition, SolveStats
+from mpt.problem import MPQP
+from mpt.settings import SolverSettings
+from mpt.status import CandidateStatus, SolveStatus
+
+_PENDING = -1
+
+
+def solve_mpqp(problem: MPQP, settings: SolverSettings | None = None, executor: Executor | None = None) -> Partition:
+    """Solve an mpQP explicitly: the critical regions and affine laws over its parameter box.
+
+    Parameters
+    ----------
+    problem : MPQP
+    settings : SolverSettings, optional
+        Tolerances, strategy, limits (defaults: ``SolverSettings()``).
+    executor : concurrent.futures.Executor, optional
+        Spreads each round of candidates over its workers; the result does not
+        depend on it.
+
+    Returns
+    -------
+    Partition
+        With ``status`` SOLVED, or TIME_LIMIT / REGION_LIMIT (partial), or
+        INFEASIBLE (no region; the QP has no full-dimensional feasible
+        parameter set in the box).
+
+    Raises
+    ------
+    TypeError
+        If ``problem`` is not an :class:`MPQP` or ``settings`` not a :class:`SolverSettings`.
+    ValueError
+        If every parameter is fixed (``theta_lo == theta_hi``).
+    """
+    if not isinstance(problem, MPQP):
+        raise TypeError(f"problem must be an mpt.MPQP; got {type(problem).__name__}")
+    if settings is None:
+        settings = SolverSettings()
+    if not isinstance(settings, SolverSettings):
+        raise TypeError(f"settings must be an mpt.SolverSettings; got {type(settings).__name__}")
+    if executor is not None and not isinstance(executor, Executor) and not hasattr(executor, "submit"):
+        raise TypeError(f"executor must be a concurrent.futures.Executor; got {type(executor).__name__}")
+    normalization = Normalization.from_box(problem.theta_lo, problem.theta_hi)
+    if normalization.n_free == 0:
+        raise ValueError("theta_lo equals theta_hi for every parameter: there is no parameter space to partition")
+    return _Exploration(problem, normalization, settings, executor).run()
+
+
+class _Exploration:
+    def __init__(self, problem: MPQP, normalization: Normalization, settings: SolverSettings, executor) -> None:
+        self.problem = problem
+        self.norm = normalization
+        self.settings = settings
+        self.tol = settings.tolerances
+        self.executor = executor
+        self.dual: DualForm = build_dual(problem, normalization, self.tol)
+        self.evaluator = Evaluator(self.dual, self.tol, settings.max_lp_iterations)
+        self.m = self.dual.m
+        self.n = self.dual.n
+        self.n_z = self.dual.n_z
+        self.seen: dict[int, int] = {}
+        self.queue: deque[int] = deque()
+        self.status_counts: Counter = Counter()
+        self.lp_stats = np.zeros(4, dtype=np.int64)
+        self.rounds = 0
+        self.repair_probes = 0
+        self.repair_regions = 0
+        self.unresolved = 0
+        self.small_facets = 0
+        # region storage
+        self.masks: list[int] = []
+        self.active: list[tuple[int, ...]] = []
+        self.centres: list[np.ndarray] = []
+        self.radii: list[float] = []
+        self.rows: list[np.ndarray] = []
+        self.row_ids: list[np.ndarray] = []
+        self.lambdas: list[np.ndarray] = []
+        self.laws: list[np.ndarray] = []
+        self._oracle: QPOracle | None = None
+
+    # -- driver ---------------------------------------------------------------
+    def run(self) -> Partition:
+        t0 = time.perf_counter()
+        self.deadline = None if self.settings.time_limit is None else t0 + float(self.settings.time_limit)
+        self.t0 = t0
+        status = SolveStatus.SOLVED
+        if not self._seed():
+            status = SolveStatus.INFEASIBLE
+        repaired_upto = 0
+        while status == SolveStatus.SOLVED:
+            status = self._drain()
+            if status != SolveStatus.SOLVED or not self.settings.coverage_repair:
+                break
+            before = len(self.masks)
+            self._repair(repaired_upto)
+            repaired_upto = before
+            if not self.queue:
+                break
+        if status == SolveStatus.SOLVED and not self.masks:
+            status = SolveStatus.INFEASIBLE
+        return self._partition(status, time.perf_counter() - t0)
+
+    def _limit_status(self) -> SolveStatus | None:
+        if self.settings.max_regions is not None and len(self.masks) >= self.settings.max_regions:
+            return SolveStatus.REGION_LIMIT
+        if self.deadline is not None and time.perf_counter() > self.deadline:
+            return SolveStatus.TIME_LIMIT
+        return None
+
+    def _drain(self) -> SolveStatus:
+        chunk = self.settings.chunk_size
+        while self.queue:
+            limit = self._limit_status()
+            if limit is not None:
+                return limit
+            batch = [self.queue.popleft() for _ in range(min(chunk, len(self.queue)))]
+            results = self._evaluate([_indices(mask) for mask in batch])
+            self.rounds += 1
+            for i, mask in enumerate(batch):
+                self._handle(mask, results, i)
+            if self.settings.progress is not None:
+                self.settings.progress(len(self.masks), len(self.seen), len(self.queue), time.perf_counter() - self.t0)
+        return SolveStatus.SOLVED
+
+    # -- evaluation -------------------------------------------------------------
+    def _evaluate(self, sets: list[tuple[int, ...]]) -> CandidateBatch:
+        size = self.settings.task_size
+        if self.executor is None or len(sets) <= size:
+            batch = self.evaluator.evaluate(sets)
+        else:
+            chunks = [sets[i : i + size] for i in range(0, len(sets), size)]
+            futures = [
+                self.executor.submit(evaluate_task, self.dual, self.tol, self.settings.max_lp_iterations, c)
+                for c in chunks
+            ]
+            batch = _concatenate([f.result() for f in futures])
+        self.lp_stats += batch.stats
+        return batch
+
+    def _handle(self, mask: int, res: CandidateBatch, i: int) -> None:
+        status = int(res.status[i])
+        self.seen[mask] = status
+        self.status_counts[CandidateStatus(status).name] += 1
+        if status == CandidateStatus.FULL:
+            self._store(mask, res, i)
+            if self.settings.strategy == "facet":
+                for rid in res.row_ids[i]:
+                    if rid < self.m:
+                        self._push(mask ^ (1 << int(rid)))
+                for rid in res.aux[i]:
+                    self._push(mask ^ (1 << rid))
+            else:
+                self._push_neighbours(mask, supersets=True)
+        elif status in (CandidateStatus.LOWER, CandidateStatus.LP_FAIL):
+            self._push_neighbours(mask, supersets=True)
+        elif status == CandidateStatus.LICQ:
+            # remove one row of the dependency found (any other removal keeps it)
+            dependency = res.aux[i] or _indices(mask)
+            for rid in dependency:
+                self._push(mask & ~(1 << rid))
+        elif status == CandidateStatus.WEAK:
+            for rid in res.aux[i]:
+                self._push(mask ^ (1 << rid))
+
+    def _push(self, mask: int) -> None:
+        if mask not in self.seen:
+            self.seen[mask] = _PENDING
+            self.queue.append(mask)
+
+    def _push_neighbours(self, mask: int, supersets: bool) -> None:
+        bits = _indices(mask)
+        for i in bits:
+            self._push(mask & ~(1 << i))
+        if supersets and len(bits) < self.n_z:
+            incompatible = self.dual.incompatible
+            for j in range(self.m):
+                if not (mask >> j) & 1 and not (incompatible[j] & mask):
+                    self._push(mask | (1 << j))
+
+    def _store(self, mask: int, res: CandidateBatch, i: int) -> None:
+        self.masks.append(mask)
+        self.active.append(_indices(mask))
+        self.centres.append(res.centres[i].copy())
+        self.radii.append(float(res.radii[i]))
+        self.rows.append(res.rows[i])
+        self.row_ids.append(res.row_ids[i])
+        self.lambdas.append(res.lambdas[i])
+        self.laws.append(res.laws[i])
+
+    # -- start and repair -------------------------------------------------------
+    def oracle(self) -> QPOracle:
+        if self._oracle is None:
+            self._oracle = QPOracle(self.problem, "daqp")
+        return self._oracle
+
+    def _seed(self) -> bool:
+        """Queue the active set optimal at a box point whose region is full-dimensional."""
+        rng = np.random.default_rng(self.settings.seed)
+        points = [np.zeros(self.n)]
+        feasible = _feasible_point(self.problem, self.norm)
+        if feasible is None:
+            return False
+        points.append(feasible)
+        points += list(rng.uniform(-1.0, 1.0, size=(self.settings.initial_attempts, self.n)))
+        fallback: list[int] = []
+        for p in points:
+            active = self._active_set_at(p)
+            if active is None:
+                continue
+            mask = _mask(active)
+            if mask in self.seen or mask in fallback:
+                continue
+            res = self.evaluator.evaluate([active])
+            status = int(res.status[0])
+            if status == CandidateStatus.FULL:
+                self._push(mask)
+                return True
+            if status != CandidateStatus.EMPTY:
+                fallback.append(mask)
+        for mask in fallback:  # only degenerate starts found: explore from them
+            self._push(mask)
+        return bool(fallback)
+
+    def _active_set_at(self, unit_point: np.ndarray) -> tuple[int, ...] | None:
+        theta = self.norm.from_unit(unit_point)
+        sol = self.oracle().solve(theta)
+        if not sol.solved:
+            return None
+        return sol.active_set(self.tol.active)
+
+    def _repair(self, start: int) -> None:
+        """Probe beyond facets (of regions ``start:``) whose add/remove neighbour is not a stored region.
+
+        Such a facet is covered if the point just beyond it lies in a stored
+        region of the neighbour's family (the neighbour or, when it violates
+        LICQ, one of its exchanges); otherwise the online QP there names the
+        optimal active set, which is queued.
+        """
+        index = {mask: r for r, mask in enumerate(self.masks)}
+        for r in range(start, len(self.masks)):
+            mask = self.masks[r]
+            rows, ids = self.rows[r], self.row_ids[r]
+            for j, rid in enumerate(ids):
+                if rid >= self.m:
+                    continue
+                neighbour = mask ^ (1 << int(rid))
+                if self.seen.get(neighbour) == CandidateStatus.FULL:
+                    continue
+                self.repair_probes += 1
+                point = _beyond_facet(rows, j, self.centres[r], self.tol.facet)
+                if point is None:
+                    self.small_facets += 1  # no room on the facet to probe from
+                    continue
+                if np.any(np.abs(point) > 1.0):
+                    continue  # the facet lies on the box boundary: nothing beyond it to cover
+                family = [neighbour] + [neighbour & ~(1 << i) for i in _indices(neighbour) if i != rid]
+                if any(f in index and self._contains(index[f], point) for f in family):
+                    continue
+                active = self._active_set_at(point)
+                if active is None:
+                    continue  # infeasible beyond: the facet bounds the feasible set
+                new = _mask(active)
+                if new in self.seen:
+                    if self.seen[new] != CandidateStatus.FULL or not self._contains(index[new], point):
+                        self.unresolved += 1
+                    continue
+                self.repair_regions += 1
+                self._push(new)
+
+    def _contains(self, r: int, point: np.ndarray) -> bool:
+        rows = self.rows[r]
+        return bool(np.all(rows[:, :-1] @ point <= rows[:, -1] + self.tol.facet))
+
+    # -- result ---------------------------------------------------------------
+    def _partition(self, status: SolveStatus, elapsed: float) -> Partition:
+        N = len(self.masks)
+        n, n_z = self.n, self.n_z
+        q = np.array([len(r) for r in self.rows], dtype=np.int64)
+        k = np.array([len(a) for a in self.active], dtype=np.int64)
+        row_offsets = np.concatenate([[0], np.cumsum(q)]).astype(np.int64)
+        active_offsets = np.concatenate([[0], np.cumsum(k)]).astype(np.int64)
+        rows = np.concatenate(self.rows) if N else np.zeros((0, n + 1))
+        stats = SolveStats(
+            solve_time=elapsed,
+            candidates=sum(self.status_counts.values()),
+            by_status=dict(sorted(self.status_counts.items())),
+            lps=int(self.lp_stats[0]),
+            lp_iterations=int(self.lp_stats[1]),
+            lp_failures=int(self.lp_stats[2]),
+            repair_probes=self.repair_probes,
+            repair_regions=self.repair_regions,
+            unresolved_facets=self.unresolved,
+            small_facets=self.small_facets,
+            rounds=self.rounds,
+        )
+        return Partition(
+            problem=self.problem,
+            normalization=self.norm,
+            status=status,
+            tolerances=self.tol,
+            active_offsets=active_offsets,
+            active_indices=np.array([i for a in self.active for i in a], dtype=np.int32),
+            row_offsets=row_offsets,
+            A_unit=np.ascontiguousarray(rows[:, :n]),
+            b_unit=np.ascontiguousarray(rows[:, n]),
+            facet_ids=np.concatenate(self.row_ids).astype(np.int32) if N else np.zeros(0, dtype=np.int32),
+            centres_unit=np.array(self.centres).reshape(N, n),
+            radii=np.array(self.radii, dtype=float),
+            laws_unit=np.array(self.laws).reshape(N, n_z, n + 1),
+            lambdas_unit=np.concatenate(self.lambdas).reshape(-1, n + 1) if N else np.zeros((0, n + 1)),
+            stats=stats,
+        )
+
+
+def _indices(mask: int) -> tuple[int, ...]:
+    out = []
+    while mask:
+        low = mask & -mask
+        out.append(low.bit_length() - 1)
+        mask ^= low
+    return tuple(out)
+
+
+def _mask(indices) -> int:
+    mask = 0
+    for i in indices:
+        mask |= 1 << int(i)
+    return mask
+
+
+def _concatenate(batches: list[CandidateBatch]) -> CandidateBatch:
+    return CandidateBatch(
+        status=np.concatenate([b.status for b in batches]),
+        centres=np.concatenate([b.centres for b in batches]),
+        radii=np.concatenate([b.radii for b in batches]),
+        rows=[r for b in batches for r in b.rows],
+        row_ids=[r for b in batches for r in b.row_ids],
+        lambdas=[r for b in batches for r in b.lambdas],
+        laws=[r for b in batches for r in b.laws],
+        aux=[r for b in batches for r in b.aux],
+        stats=np.sum([b.stats for b in batches], axis=0),
+    )
+
+
+def _feasible_point(problem: MPQP, norm: Normalization) -> np.ndarray | None:
+    """A unit-box point where the QP is strictly feasible if possible (max common slack LP), else None."""
+    from scipy.optimize import linprog
+
+    m, n_z, n = problem.n_constraints, problem.n_z, norm.n_free
+    if m == 0:
+        return np.zeros(n)
+    free = norm.free
+    S_n = problem.S[:, free] * norm.scale[free]
+    w_n = problem.w + problem.S @ norm.center
+    # variables [z, theta_unit, t]: G z - S_n theta + t <= w_n, maximise t (t <= 1)
+    A_ub = np.hstack([problem.G, -S_n, np.ones((m, 1))])
+    c = np.zeros(n_z + n + 1)
+    c[-1] = -1.0
+    bounds = [(None, None)] * n_z + [(-1.0, 1.0)] * n + [(None, 1.0)]
+    res = linprog(c, A_ub=A_ub, b_ub=w_n, bounds=bounds, method="highs")
+    if res.status != 0 or -res.fun < -1e-9:
+        return None
+    return np.clip(res.x[n_z : n_z + n], -1.0, 1.0)
+
+
+def _beyond_facet(rows: np.ndarray, j: int, centre: np.ndarray, tol: float) -> np.ndarray | None:
+    """A point just outside facet ``j`` of ``{rows[:, :-1] x <= rows[:, -1]}`` and inside every other row.
+
+    First the foot of the normal from the Chebyshev centre; if that misses the
+    facet, the facet's own Chebyshev centre (one LP). The point is moved out
+    along the normal by a small fraction of the facet's inscribed radius; it
+    may leave the unit box (then the facet bounds the box, nothing is beyond).
+    Returns None when the facet is too small to probe from.
+    """
+    A, b = rows[:, :-1], rows[:, -1]
+    others = np.delete(np.arange(A.shape[0]), j)
+    foot = centre + (b[j] - A[j] @ centre) * A[j]
+    slack = np.r_[b[others] - A[others] @ foot, 1.0 - np.abs(foot)]
+    radius = float(slack.min())
+    if radius < 1e-3:  # the foot is near the facet's boundary: take the facet's Chebyshev centre
+        found = facet_centre(rows, j)
+        if found is not None and found[1] > radius:
+            foot, radius = found
+    step = min(0.25 * radius, 1e-6)
+    if step <= 10 * tol:
+        return None
+    return foot + step * A[j]

@@ -1,0 +1,159 @@
+"""Build and load the native kernels of :mod:`mpt` (C99 through ctypes).
+
+The C sources ship in ``mpt/_native``. On first use they are compiled with the
+system C compiler (``$CC``, else ``cc``) into a per-user cache directory
+(``$MPT_CACHE_DIR``, else ``$XDG_CACHE_HOME/mpt``, else ``~/.cache/mpt``), named by
+the hash of the sources and flags, so concurrent processes and later sessions
+reuse one build. Nothing is compiled or loaded at import time.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+import threading
+from pathlib import Path
+
+SOURCE_DIR = Path(__file__).resolve().parent / "_native"
+SOURCES = ("lp.c", "mpqp.c")
+HEADERS = ("mpt_kernels.h",)
+CFLAGS = ("-std=c99", "-O2", "-fPIC", "-shared", "-ffp-contract=off", "-fno-fast-math")
+
+_lock = threading.Lock()
+_library: ctypes.CDLL | None = None
+
+c_int_p = ctypes.POINTER(ctypes.c_int)
+c_double_p = ctypes.POINTER(ctypes.c_double)
+c_ll_p = ctypes.POINTER(ctypes.c_longlong)
+
+
+class NativeBuildError(RuntimeError):
+    """The C kernels could not be compiled or loaded."""
+
+
+class Problem(ctypes.Structure):
+    """Mirror of ``mpt_problem`` in ``mpt_kernels.h``."""
+
+    _fields_ = [
+        ("m", ctypes.c_int),
+        ("n", ctypes.c_int),
+        ("nz", ctypes.c_int),
+        ("M", c_double_p),
+        ("Mnorm", c_double_p),
+        ("D", c_double_p),
+        ("Rinv", c_double_p),
+        ("Zf", c_double_p),
+        ("dnorm", c_double_p),
+        ("tol_zero", ctypes.c_double),
+        ("tol_licq", ctypes.c_double),
+        ("tol_radius", ctypes.c_double),
+        ("tol_feas", ctypes.c_double),
+        ("tol_red", ctypes.c_double),
+        ("tol_dup", ctypes.c_double),
+        ("max_lp_iter", ctypes.c_int),
+    ]
+
+
+def cache_dir() -> Path:
+    """Return the directory holding compiled kernels."""
+    explicit = os.environ.get("MPT_CACHE_DIR")
+    if explicit:
+        return Path(explicit)
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "mpt"
+
+
+def _compiler() -> str:
+    cc = os.environ.get("CC") or "cc"
+    if shutil.which(cc) is None:
+        raise NativeBuildError(
+            f"no C compiler found (tried {cc!r}); mpt compiles its kernels on first use: install gcc or set CC"
+        )
+    return cc
+
+
+def _flags() -> tuple[str, ...]:
+    """The compiler flags; ``$MPT_EXTRA_CFLAGS`` appends more (e.g. sanitizers while debugging)."""
+    return CFLAGS + tuple(os.environ.get("MPT_EXTRA_CFLAGS", "").split())
+
+
+def _digest(cc: str) -> str:
+    h = hashlib.sha256()
+    for name in (*SOURCES, *HEADERS):
+        h.update(name.encode())
+        h.update((SOURCE_DIR / name).read_bytes())
+    h.update(" ".join((cc, *_flags())).encode())
+    return h.hexdigest()[:16]
+
+
+def build() -> Path:
+    """Compile the kernels into the cache (if not there yet) and return the library path."""
+    cc = _compiler()
+    target_dir = cache_dir()
+    target = target_dir / f"mpt_kernels-{_digest(cc)}.so"
+    if target.exists():
+        return target
+    target_dir.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=".mpt_kernels-", suffix=".so", dir=target_dir)
+    os.close(fd)
+    cmd = [cc, *_flags(), *(str(SOURCE_DIR / s) for s in SOURCES), "-o", tmp, "-lm"]
+    try:
+        proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
+        if proc.returncode != 0:
+            raise NativeBuildError(f"compiling the mpt kernels failed ({' '.join(cmd)}):\n{proc.stderr.strip()}")
+        os.replace(tmp, target)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return target
+
+
+def library() -> ctypes.CDLL:
+    """Return the loaded kernel library (compiled on first call)."""
+    global _library
+    with _lock:
+        if _library is None:
+            path = build()
+            try:
+                lib = ctypes.CDLL(str(path))
+            except OSError as exc:
+                raise NativeBuildError(f"loading the mpt kernels from {path} failed: {exc}") from exc
+            _declare(lib)
+            _library = lib
+        return _library
+
+
+def _declare(lib: ctypes.CDLL) -> None:
+    lib.mpt_work_doubles.restype = ctypes.c_size_t
+    lib.mpt_work_doubles.argtypes = [ctypes.c_int, ctypes.c_int, ctypes.c_int]
+    lib.mpt_work_ints.restype = ctypes.c_size_t
+    lib.mpt_work_ints.argtypes = [ctypes.c_int, ctypes.c_int, ctypes.c_int]
+    lib.lp_work_doubles.restype = ctypes.c_size_t
+    lib.lp_work_doubles.argtypes = [ctypes.c_int, ctypes.c_int]
+    lib.lp_work_ints.restype = ctypes.c_size_t
+    lib.lp_work_ints.argtypes = [ctypes.c_int, ctypes.c_int]
+    lib.lp_maximise.restype = ctypes.c_int
+    lib.lp_maximise.argtypes = [
+        ctypes.c_int, ctypes.c_int, c_double_p, c_double_p, c_double_p, ctypes.c_void_p,
+        c_double_p, ctypes.c_double, ctypes.c_int, c_double_p, c_int_p, c_double_p, c_int_p,
+    ]  # fmt: skip
+    lib.mpt_evaluate_batch.restype = ctypes.c_int
+    lib.mpt_evaluate_batch.argtypes = [
+        ctypes.POINTER(Problem), ctypes.c_int, c_int_p, c_int_p, ctypes.c_int,
+        c_int_p, c_double_p, c_double_p, c_int_p, c_int_p, c_double_p, c_double_p, c_double_p,
+        c_int_p, c_int_p, c_double_p, c_int_p, c_ll_p,
+    ]  # fmt: skip
+    lib.mpt_locate.restype = None
+    lib.mpt_locate.argtypes = [
+        ctypes.c_int, ctypes.c_longlong, c_ll_p, c_double_p, c_double_p, ctypes.c_longlong, c_double_p,
+        ctypes.c_double, ctypes.c_double, c_int_p, c_int_p,
+    ]  # fmt: skip
+
+
+def ptr(array, ctype=ctypes.c_double):
+    """A ctypes pointer to the data of a C-contiguous numpy array (kept alive by the caller)."""
+    return array.ctypes.data_as(ctypes.POINTER(ctype))

@@ -1,0 +1,139 @@
+"""Tight online QP solvers for one parameter of an mpQP: the oracles of the checks.
+
+Three independent methods: DAQP (dual active set, exact to ~1e-14 on
+well-conditioned problems), Clarabel (interior point at gap/feasibility
+tolerances of 1e-12) and OSQP (ADMM at eps 1e-9 with polishing). Using two of
+them keeps an oracle's own inaccuracy from being mistaken for a table error.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from mpt.problem import MPQP
+
+ORACLES = ("daqp", "clarabel", "osqp")
+_INF = 1e30
+
+
+@dataclass(frozen=True)
+class QPSolution:
+    """One online QP solution.
+
+    Attributes
+    ----------
+    z : (n_z,) ndarray
+        Optimiser (NaN when not solved).
+    lam : (m,) ndarray
+        Constraint multipliers (>= 0).
+    solved : bool
+        True when the solver reports an optimal solution.
+    """
+
+    z: np.ndarray
+    lam: np.ndarray
+    solved: bool
+
+    def active_set(self, tol: float) -> tuple[int, ...]:
+        """Rows with a positive multiplier, ``lam_i > tol * (1 + max lam)``: strongly active rows."""
+        if not self.solved:
+            return ()
+        threshold = tol * (1.0 + float(np.max(self.lam, initial=0.0)))
+        return tuple(int(i) for i in np.flatnonzero(self.lam > threshold))
+
+
+class QPOracle:
+    """Solves the QP of ``problem`` at single parameters with one of :data:`ORACLES`."""
+
+    def __init__(self, problem: MPQP, method: str = "daqp") -> None:
+        if method not in ORACLES:
+            raise ValueError(f"method must be one of {ORACLES}; got {method!r}")
+        self.problem = problem
+        self.method = method
+        self._solve: Callable[[np.ndarray], QPSolution] = getattr(self, f"_setup_{method}")()
+
+    def solve(self, theta: np.ndarray) -> QPSolution:
+        """Solve at ``theta`` of shape ``(n_theta,)``."""
+        theta = np.asarray(theta, dtype=float)
+        if theta.shape != (self.problem.n_theta,):
+            raise ValueError(f"theta must have shape ({self.problem.n_theta},); got {theta.shape}")
+        if not np.all(np.isfinite(theta)):
+            raise ValueError("theta must be finite")
+        return self._solve(theta)
+
+    # -- DAQP ---------------------------------------------------------------
+    def _setup_daqp(self) -> Callable[[np.ndarray], QPSolution]:
+        import daqp
+
+        p = self.problem
+        H = np.array(p.H, order="C")  # writable copies: daqp takes memoryviews
+        G = np.array(p.G, order="C") if p.n_constraints else np.zeros((0, p.n_z))
+        blower = np.full(p.n_constraints, -_INF)
+        sense = np.zeros(p.n_constraints, dtype=np.int32)
+        settings = {"primal_tol": 1e-12, "dual_tol": 1e-14, "iter_limit": 100000}
+
+        def solve(theta: np.ndarray) -> QPSolution:
+            f = p.f + p.F @ theta
+            bupper = p.w + p.S @ theta
+            x, _, exitflag, info = daqp.solve(H, f, G, bupper, blower, sense, **settings)
+            ok = exitflag in (1, 2)
+            lam = np.asarray(info["lam"], dtype=float) if ok else np.full(p.n_constraints, np.nan)
+            return QPSolution(np.asarray(x, dtype=float) if ok else np.full(p.n_z, np.nan), np.maximum(lam, 0.0), ok)
+
+        return solve
+
+    # -- Clarabel -----------------------------------------------------------
+    def _setup_clarabel(self) -> Callable[[np.ndarray], QPSolution]:
+        import clarabel
+        from scipy import sparse
+
+        p = self.problem
+        P = sparse.triu(sparse.csc_matrix(p.H)).tocsc()
+        A = sparse.csc_matrix(p.G) if p.n_constraints else sparse.csc_matrix((0, p.n_z))
+        settings = clarabel.DefaultSettings()
+        settings.verbose = False
+        settings.tol_gap_abs = 1e-12
+        settings.tol_gap_rel = 1e-12
+        settings.tol_feas = 1e-12
+        settings.tol_ktratio = 1e-10
+        settings.max_iter = 500
+        cones = [clarabel.NonnegativeConeT(p.n_constraints)] if p.n_constraints else []
+
+        def solve(theta: np.ndarray) -> QPSolution:
+            q = p.f + p.F @ theta
+            b = p.w + p.S @ theta
+            sol = clarabel.DefaultSolver(P, q, A, b, cones, settings).solve()
+            ok = str(sol.status) in ("Solved", "AlmostSolved")
+            z = np.asarray(sol.x, dtype=float) if ok else np.full(p.n_z, np.nan)
+            lam = np.asarray(sol.z, dtype=float) if ok else np.full(p.n_constraints, np.nan)
+            return QPSolution(z, np.maximum(lam, 0.0), ok)
+
+        return solve
+
+    # -- OSQP ---------------------------------------------------------------
+    def _setup_osqp(self) -> Callable[[np.ndarray], QPSolution]:
+        import osqp
+        from scipy import sparse
+
+        p = self.problem
+        solver = osqp.OSQP()
+        P = sparse.triu(sparse.csc_matrix(p.H)).tocsc()
+        A = sparse.csc_matrix(p.G) if p.n_constraints else sparse.csc_matrix((0, p.n_z))
+        theta0 = 0.5 * (p.theta_lo + p.theta_hi)
+        solver.setup(
+            P, p.f + p.F @ theta0, A, np.full(p.n_constraints, -np.inf), p.w + p.S @ theta0,
+            eps_abs=1e-9, eps_rel=1e-9, polishing=True, verbose=False, max_iter=200000,
+        )  # fmt: skip
+
+        def solve(theta: np.ndarray) -> QPSolution:
+            solver.update(q=p.f + p.F @ theta, u=p.w + p.S @ theta)
+            res = solver.solve()
+            ok = res.info.status_val in (1, 2)  # solved, solved inaccurate
+            z = np.asarray(res.x, dtype=float) if ok else np.full(p.n_z, np.nan)
+            lam = np.asarray(res.y, dtype=float) if ok else np.full(p.n_constraints, np.nan)
+            return QPSolution(z, np.maximum(lam, 0.0), ok)
+
+        return solve
