@@ -146,6 +146,9 @@ class CandidateBatch:
     radii : (c,) ndarray
     rows : list of (q_i, n + 1) ndarray or None
         Normalised half-spaces ``[a, b]`` (``a' vartheta <= b``) of full regions.
+    witnesses : list of (q_i, n) ndarray or None
+        For each row of a full region, a point just beyond that facet and
+        inside the other half-spaces (probe points of the coverage repair).
     row_ids : list of (q_i,) int ndarray or None
         Row identifiers: ``< m`` a constraint (multiplier row if active, slack
         row otherwise), ``m + j`` the upper and ``m + n + j`` the lower box face.
@@ -165,6 +168,7 @@ class CandidateBatch:
     centres: np.ndarray
     radii: np.ndarray
     rows: list
+    witnesses: list
     row_ids: list
     lambdas: list
     laws: list
@@ -215,6 +219,7 @@ class Evaluator:
         n_rows = np.zeros(c, dtype=np.intc)
         row_ids = np.zeros((c, R), dtype=np.intc)
         rows = np.zeros((c, R, n1))
+        witness = np.zeros((c, R, n))
         lams = np.zeros((c, nz, n1))
         zs = np.zeros((c, nz, n1))
         n_aux = np.zeros(c, dtype=np.intc)
@@ -225,11 +230,12 @@ class Evaluator:
             FLAG_MINIMAL if minimal else 0,
             native.ptr(status, native.ctypes.c_int), native.ptr(centres), native.ptr(radii),
             native.ptr(n_rows, native.ctypes.c_int), native.ptr(row_ids, native.ctypes.c_int), native.ptr(rows),
-            native.ptr(lams), native.ptr(zs), native.ptr(n_aux, native.ctypes.c_int), native.ptr(aux, native.ctypes.c_int),
+            native.ptr(witness), native.ptr(lams), native.ptr(zs), native.ptr(n_aux, native.ctypes.c_int), native.ptr(aux, native.ctypes.c_int),
             native.ptr(self._dwork), native.ptr(self._iwork, native.ctypes.c_int),
             native.ptr(stats, native.ctypes.c_longlong),
         )  # fmt: skip
         out_rows: list = [None] * c
+        out_wit: list = [None] * c
         out_ids: list = [None] * c
         out_lams: list = [None] * c
         out_laws: list = [None] * c
@@ -237,11 +243,12 @@ class Evaluator:
             q = int(n_rows[i])
             k = len(active_sets[i])
             out_rows[i] = rows[i, :q].copy()
+            out_wit[i] = witness[i, :q].copy()
             out_ids[i] = row_ids[i, :q].copy()
             out_lams[i] = lams[i, :k].copy()
             out_laws[i] = zs[i].copy()
         out_aux = [tuple(int(j) for j in aux[i, : n_aux[i]]) for i in range(c)]
-        return CandidateBatch(status, centres, radii, out_rows, out_ids, out_lams, out_laws, out_aux, stats)
+        return CandidateBatch(status, centres, radii, out_rows, out_wit, out_ids, out_lams, out_laws, out_aux, stats)
 
 
 _worker_cache: dict[str, Evaluator] = {}

@@ -104,6 +104,7 @@ class _Exploration:
         self.centres: list[np.ndarray] = []
         self.radii: list[float] = []
         self.rows: list[np.ndarray] = []
+        self.witnesses: list[np.ndarray | None] = []  # probe points, dropped after the repair
         self.row_ids: list[np.ndarray] = []
         self.lambdas: list[np.ndarray] = []
         self.laws: list[np.ndarray] = []
@@ -124,6 +125,8 @@ class _Exploration:
                 break
             before = len(self.masks)
             self._repair(repaired_upto)
+            for r in range(repaired_upto, before):
+                self.witnesses[r] = None
             repaired_upto = before
             if not self.queue:
                 break
@@ -182,7 +185,9 @@ class _Exploration:
                     self._push(mask ^ (1 << rid))
             else:
                 self._push_neighbours(mask, supersets=True)
-        elif status in (CandidateStatus.LOWER, CandidateStatus.LP_FAIL):
+        elif status == CandidateStatus.LP_FAIL or (status == CandidateStatus.LOWER and self.settings.strategy != "facet"):
+            # the facet walk leaves lower-dimensional sets alone: the facets they sit on are
+            # crossed by their own rows or probed by the coverage repair
             self._push_neighbours(mask, supersets=True)
         elif status == CandidateStatus.LICQ:
             # remove one row of the dependency found (any other removal keeps it)
@@ -214,6 +219,7 @@ class _Exploration:
         self.centres.append(res.centres[i].copy())
         self.radii.append(float(res.radii[i]))
         self.rows.append(res.rows[i])
+        self.witnesses.append(res.witnesses[i])
         self.row_ids.append(res.row_ids[i])
         self.lambdas.append(res.lambdas[i])
         self.laws.append(res.laws[i])
@@ -262,12 +268,16 @@ class _Exploration:
     def _repair(self, start: int) -> None:
         """Probe beyond facets (of regions ``start:``) whose add/remove neighbour is not a stored region.
 
-        Such a facet is covered if the point just beyond it lies in a stored
-        region of the neighbour's family (the neighbour or, when it violates
-        LICQ, one of its exchanges); otherwise the online QP there names the
-        optimal active set, which is queued.
+        A facet is covered when an exchange neighbour lies across the same
+        hyperplane, or when a point just beyond it lies in a stored region.
+        Otherwise the online QP at that point gives the optimal active set,
+        which is queued; if it is already known but does not hold the point
+        (degenerate points, where the online solver's active set need not be
+        the canonical one), the linearly independent subsets of the rows tight
+        there are evaluated and those whose region holds the point are queued.
         """
         index = {mask: r for r, mask in enumerate(self.masks)}
+        pending: list[np.ndarray] = []
         for r in range(start, len(self.masks)):
             mask = self.masks[r]
             rows, ids = self.rows[r], self.row_ids[r]
@@ -277,26 +287,100 @@ class _Exploration:
                 neighbour = mask ^ (1 << int(rid))
                 if self.seen.get(neighbour) == CandidateStatus.FULL:
                     continue
+                family = [f for f in (neighbour, *(neighbour & ~(1 << i) for i in _indices(neighbour) if i != rid))
+                          if f in index]  # fmt: skip
+                if any(self._has_facet(index[f], -rows[j]) for f in family):
+                    continue  # a neighbour lies across the same hyperplane
                 self.repair_probes += 1
-                point = _beyond_facet(rows, j, self.centres[r], self.tol.facet)
+                point = self._probe_point(r, j)
                 if point is None:
                     self.small_facets += 1  # no room on the facet to probe from
                     continue
                 if np.any(np.abs(point) > 1.0):
                     continue  # the facet lies on the box boundary: nothing beyond it to cover
-                family = [neighbour] + [neighbour & ~(1 << i) for i in _indices(neighbour) if i != rid]
-                if any(f in index and self._contains(index[f], point) for f in family):
+                if any(self._contains(index[f], point) for f in family):
                     continue
-                active = self._active_set_at(point)
-                if active is None:
-                    continue  # infeasible beyond: the facet bounds the feasible set
-                new = _mask(active)
-                if new in self.seen:
-                    if self.seen[new] != CandidateStatus.FULL or not self._contains(index[new], point):
-                        self.unresolved += 1
-                    continue
+                pending.append(point)
+        unlocated = []
+        for point in pending:
+            active = self._active_set_at(point)
+            if active is None:
+                continue  # infeasible beyond: the facet bounds the feasible set
+            new = _mask(active)
+            if new not in self.seen:
                 self.repair_regions += 1
                 self._push(new)
+            elif not (new in index and self._contains(index[new], point)):
+                unlocated.append(point)
+        if not unlocated:
+            return
+        points = np.array(unlocated)
+        for point in points[self._locate_stored(points) < 0]:
+            if not self._resolve_degenerate(point):
+                self.unresolved += 1
+
+    def _locate_stored(self, points: np.ndarray) -> np.ndarray:
+        """First stored region holding each point (within the facet tolerance), -1 if none."""
+        from mpt import native
+
+        rows = np.ascontiguousarray(np.concatenate(self.rows))
+        A = np.ascontiguousarray(rows[:, :-1])
+        b = np.ascontiguousarray(rows[:, -1])
+        offsets = np.concatenate([[0], np.cumsum([len(r) for r in self.rows])]).astype(np.longlong)
+        X = np.ascontiguousarray(points, dtype=float)
+        first = np.empty(len(X), dtype=np.intc)
+        inner = np.empty(len(X), dtype=np.intc)
+        native.library().mpt_locate(
+            self.n, len(self.rows), native.ptr(offsets, native.ctypes.c_longlong), native.ptr(A), native.ptr(b),
+            len(X), native.ptr(X), self.tol.facet, self.tol.facet,
+            native.ptr(first, native.ctypes.c_int), native.ptr(inner, native.ctypes.c_int),
+        )  # fmt: skip
+        return first
+
+    def _resolve_degenerate(self, point: np.ndarray, max_subsets: int = 4096) -> bool:
+        """Queue the linearly independent subsets of the rows tight at ``point`` whose region holds it."""
+        from itertools import combinations
+
+        theta = self.norm.from_unit(point)
+        sol = self.oracle().solve(theta)
+        if not sol.solved:
+            return False
+        rhs = self.problem.w + self.problem.S @ theta
+        slack = rhs - self.problem.G @ sol.z
+        tight = [int(i) for i in np.flatnonzero(np.abs(slack) <= 1e3 * self.tol.active * (1.0 + np.abs(rhs)))]
+        subsets = []
+        for k in range(min(len(tight), self.n_z) + 1):
+            subsets.extend(combinations(tight, k))
+            if len(subsets) > max_subsets:
+                return False
+        subsets = [s for s in subsets if _mask(s) not in self.seen or self.seen[_mask(s)] == _PENDING]
+        if not subsets:
+            return False
+        res = self.evaluator.evaluate(subsets)
+        found = False
+        for i, subset in enumerate(subsets):
+            if res.status[i] == CandidateStatus.FULL:
+                rows = res.rows[i]
+                if np.all(rows[:, :-1] @ point <= rows[:, -1] + self.tol.facet):
+                    self._push(_mask(subset))
+                    self.repair_regions += 1
+                    found = True
+        return found
+
+    def _probe_point(self, r: int, j: int) -> np.ndarray | None:
+        """The kernel's witness beyond facet ``j`` of region ``r`` if usable, else one computed here."""
+        rows = self.rows[r]
+        w = self.witnesses[r][j] if self.witnesses[r] is not None else None
+        if w is not None and np.all(np.isfinite(w)):
+            excess = rows[:, :-1] @ w - rows[:, -1]
+            others = np.delete(excess, j)
+            if excess[j] > 10 * self.tol.facet and (others.size == 0 or others.max() < -self.tol.facet):
+                return w
+        return _beyond_facet(rows, j, self.centres[r], self.tol.facet)
+
+    def _has_facet(self, r: int, row: np.ndarray) -> bool:
+        """Whether region ``r`` has the half-space ``row`` (``[a, b]``, unit ``a``) among its facets."""
+        return bool(np.any(np.max(np.abs(self.rows[r] - row), axis=1) <= 1e3 * self.tol.hyperplane))
 
     def _contains(self, r: int, point: np.ndarray) -> bool:
         rows = self.rows[r]
@@ -365,6 +449,7 @@ def _concatenate(batches: list[CandidateBatch]) -> CandidateBatch:
         centres=np.concatenate([b.centres for b in batches]),
         radii=np.concatenate([b.radii for b in batches]),
         rows=[r for b in batches for r in b.rows],
+        witnesses=[r for b in batches for r in b.witnesses],
         row_ids=[r for b in batches for r in b.row_ids],
         lambdas=[r for b in batches for r in b.lambdas],
         laws=[r for b in batches for r in b.laws],

@@ -144,7 +144,7 @@ def _declare(lib: ctypes.CDLL) -> None:
     lib.mpt_evaluate_batch.restype = ctypes.c_int
     lib.mpt_evaluate_batch.argtypes = [
         ctypes.POINTER(Problem), ctypes.c_int, c_int_p, c_int_p, ctypes.c_int,
-        c_int_p, c_double_p, c_double_p, c_int_p, c_int_p, c_double_p, c_double_p, c_double_p,
+        c_int_p, c_double_p, c_double_p, c_int_p, c_int_p, c_double_p, c_double_p, c_double_p, c_double_p,
         c_int_p, c_int_p, c_double_p, c_int_p, c_ll_p,
     ]  # fmt: skip
     lib.mpt_locate.restype = None

@@ -22,13 +22,14 @@ size_t mpt_work_doubles(int m, int n, int nz) {
            + (size_t)(n + 1)          /* objective */
            + (size_t)(n + 1)          /* one row */
            + (size_t)(nz + 1)         /* lexicographic coefficients */
+           + R + (size_t)n             /* slacks at the centre, ray direction */
            + lp_work_doubles((int)R, n + 1) + 16;
 }
 
 size_t mpt_work_ints(int m, int n, int nz) {
     size_t R = (size_t)(m + 2 * n);
     (void)nz;
-    return 5 * R + lp_work_ints((int)R, n + 1) + 16;
+    return 6 * R + lp_work_ints((int)R, n + 1) + 16;
 }
 
 static double vdot(const double *a, const double *b, int n) {
@@ -84,51 +85,123 @@ static int dependency_support(int k, const int *as, int p, const double *Lc, dou
 
 /* Remove redundant rows of {a'x <= b} (R rows, unit norm, n columns); the point xc
  * is strictly interior.  keep[i] is set to 1 for the rows that remain. */
+/* PROBE_DEPTH: how far beyond a facet (normalised distance) its witness point is placed */
+#define PROBE_DEPTH 1e-7
+
+/* Ray from the interior point xc along u: the first row (among those with cand[j]) it crosses, its
+ * crossing parameter t1 and the next one t2 (INFINITY if none).  Returns -1 if it crosses none. */
+static int ray_first_hit(int R, int n, const double *A, const double *slack, const unsigned char *cand,
+                         const double *u, double *t1, double *t2, double *ad_first) {
+    int first = -1;
+    double best = INFINITY, second = INFINITY, adf = 0.0;
+    for (int j = 0; j < R; ++j) {
+        if (!cand[j]) continue;
+        double ad = vdot(A + (size_t)j * n, u, n);
+        if (ad <= 0.0) continue;
+        double t = slack[j] / ad;
+        if (t < best) {
+            second = best;
+            best = t;
+            first = j;
+            adf = ad;
+        } else if (t < second) {
+            second = t;
+        }
+    }
+    *t1 = best;
+    *t2 = second;
+    *ad_first = adf;
+    return first;
+}
+
+/* Remove redundant rows of {a'x <= b} (R rows, unit norm, n columns) by Clarkson's method: for each
+ * undecided row i, an LP over the facets found so far (plus row i, relaxed by 1) either proves i
+ * redundant or reaches a point beyond it; the ray from the interior point xc to that point then
+ * crosses a facet first, which joins the LP rows.  LPs stay as small as the facet set.  keep[i] = 1
+ * for the rows that remain; witness[i] is a point PROBE_DEPTH beyond facet i inside the others. */
 static void remove_redundant(const mpt_problem *P, int R, const double *A, const double *b, const double *xc,
-                             const int *order, unsigned char *skip, int *keep, int *alias, double *x, double *dwork,
-                             int *iwork, long long *stats) {
+                             const int *order, unsigned char *skip, int *keep, int *alias, double *x, double *witness,
+                             double *bb, double *slack, double *u, unsigned char *cand, double *dwork, int *iwork,
+                             long long *stats) {
     int n = P->n;
+    enum { UNKNOWN = 0, FACET = 1, REDUNDANT = 2 };
+    int *state = keep; /* reused: decided per row, converted to keep flags at the end */
     for (int i = 0; i < R; ++i) {
-        skip[i] = keep[i] ? 0 : 1;
+        state[i] = keep[i] ? UNKNOWN : REDUNDANT;
         alias[i] = -1;
+        bb[i] = b[i];
+        slack[i] = b[i] - vdot(A + (size_t)i * n, xc, n);
     }
     /* identical rows: keep the first in `order` */
     for (int oi = 0; oi < R; ++oi) {
         int i = order[oi];
-        if (skip[i]) continue;
+        if (state[i] == REDUNDANT) continue;
         for (int oj = oi + 1; oj < R; ++oj) {
             int j = order[oj];
-            if (skip[j] || fabs(b[i] - b[j]) > P->tol_dup) continue;
+            if (state[j] == REDUNDANT || fabs(b[i] - b[j]) > P->tol_dup) continue;
             int same = 1;
             for (int k = 0; k < n && same; ++k) same = fabs(A[(size_t)i * n + k] - A[(size_t)j * n + k]) <= P->tol_dup;
             if (same) {
-                skip[j] = 1;
+                state[j] = REDUNDANT;
                 alias[j] = i;
             }
         }
     }
     for (int oi = 0; oi < R; ++oi) {
         int i = order[oi];
-        if (skip[i]) {
-            keep[i] = 0;
-            continue;
-        }
+        if (state[i] != UNKNOWN) continue;
         const double *a = A + (size_t)i * n;
-        skip[i] = 1;
-        for (int k = 0; k < n; ++k) x[k] = xc[k];
-        double obj;
-        int iters;
-        int st = lp_maximise(R, n, A, b, a, skip, x, b[i] + P->tol_red, P->max_lp_iter, &obj, &iters, dwork, iwork);
-        stats[STAT_LP] += 1;
-        stats[STAT_LP_ITER] += iters;
-        if (st == LP_MAXITER) stats[STAT_LP_FAIL] += 1;
-        if (st == LP_OPTIMAL && obj <= b[i] + P->tol_red) {
-            keep[i] = 0; /* implied by the others: stays skipped */
-        } else {
-            keep[i] = 1;
-            skip[i] = 0;
+        for (;;) {
+            for (int j = 0; j < R; ++j) skip[j] = !(state[j] == FACET || j == i);
+            bb[i] = b[i] + 1.0;
+            for (int k = 0; k < n; ++k) x[k] = xc[k];
+            double obj;
+            int iters;
+            int st = lp_maximise(R, n, A, bb, a, skip, x, b[i] + P->tol_red, P->max_lp_iter, &obj, &iters, dwork,
+                                 iwork);
+            bb[i] = b[i];
+            stats[STAT_LP] += 1;
+            stats[STAT_LP_ITER] += iters;
+            if (st == LP_MAXITER) stats[STAT_LP_FAIL] += 1;
+            if (st == LP_OPTIMAL && obj <= b[i] + P->tol_red) {
+                state[i] = REDUNDANT; /* implied by the facets: by all rows */
+                break;
+            }
+            /* x lies beyond row i and inside every facet found: shoot from xc towards it */
+            for (int k = 0; k < n; ++k) u[k] = x[k] - xc[k];
+            for (int j = 0; j < R; ++j) cand[j] = state[j] == UNKNOWN;
+            double t1, t2, adf;
+            int f = ray_first_hit(R, n, A, slack, cand, u, &t1, &t2, &adf);
+            if (f < 0 || t2 - t1 <= 1e-12 * (t1 > 1.0 ? t1 : 1.0)) {
+                /* no clean first crossing (ties through a lower-dimensional face): decide i by an LP
+                 * over every row not known redundant */
+                for (int j = 0; j < R; ++j) skip[j] = state[j] == REDUNDANT || j == i;
+                for (int k = 0; k < n; ++k) x[k] = xc[k];
+                st = lp_maximise(R, n, A, b, a, skip, x, b[i] + PROBE_DEPTH, P->max_lp_iter, &obj, &iters, dwork,
+                                 iwork);
+                stats[STAT_LP] += 1;
+                stats[STAT_LP_ITER] += iters;
+                if (st == LP_MAXITER) stats[STAT_LP_FAIL] += 1;
+                if (st == LP_OPTIMAL && obj <= b[i] + P->tol_red) {
+                    state[i] = REDUNDANT;
+                } else {
+                    state[i] = FACET;
+                    double ac = vdot(a, xc, n), sc = 1.0;
+                    if (obj > b[i] + PROBE_DEPTH && obj > ac) sc = (b[i] + PROBE_DEPTH - ac) / (obj - ac);
+                    double *wi = witness + (size_t)i * n;
+                    for (int k = 0; k < n; ++k) wi[k] = xc[k] + sc * (x[k] - xc[k]);
+                }
+                break;
+            }
+            state[f] = FACET;
+            double step = PROBE_DEPTH / adf, room = 0.5 * (t2 - t1);
+            double t = t1 + (step < room ? step : room);
+            double *wf = witness + (size_t)f * n;
+            for (int k = 0; k < n; ++k) wf[k] = xc[k] + t * u[k];
+            if (f == i) break;
         }
     }
+    for (int i = 0; i < R; ++i) keep[i] = state[i] == FACET;
 }
 
 /* Sign of the lexicographic perturbation w_i -> w_i + eps^(i+1) in a row that is identically
@@ -150,8 +223,8 @@ static int lex_sign(int k, const int *as, const double *coef, int extra) {
 }
 
 static int evaluate_one(const mpt_problem *P, int k, const int *as, int flags, double *centre, double *radius,
-                        int *n_rows, int *row_ids, double *rows_out, double *lam, double *z, int *n_aux, int *aux,
-                        double *dwork, int *iwork, long long *stats) {
+                        int *n_rows, int *row_ids, double *rows_out, double *witness_out, double *lam, double *z,
+                        int *n_aux, int *aux, double *dwork, int *iwork, long long *stats) {
     const int m = P->m, n = P->n, nz = P->nz, R = ROWS(P), n1 = n + 1, K = nz + 1;
     double *Lc = dwork;                  /* K x K  M_AS = L Q */
     double *Ut = Lc + (size_t)K * K;     /* K x K  (L')^-1, upper triangular */
@@ -170,13 +243,15 @@ static int evaluate_one(const mpt_problem *P, int k, const int *as, int flags, d
     double *cobj = xp + (n + 2);         /* n + 1 */
     double *row = cobj + n1;             /* n + 1 */
     double *lexc = row + n1;             /* K */
-    double *lpw = lexc + K;
+    double *scratch = lexc + K;          /* R + n: slacks at the centre, ray direction */
+    double *lpw = scratch + R + n;
     int *rid = iwork;                    /* R: row id of each valid row */
     int *keep = rid + R;                 /* R */
     int *order = keep + R;               /* R */
     int *alias = order + R;              /* R */
     unsigned char *skip = (unsigned char *)(alias + R); /* R bytes in R ints */
-    int *lpi = alias + 2 * R;
+    unsigned char *cand = (unsigned char *)(alias + 2 * R); /* R bytes in R ints */
+    int *lpi = alias + 3 * R;
 
     *n_aux = 0;
     if (k > K) return EVAL_LICQ; /* more rows than the work arrays hold: dependent anyway */
@@ -358,7 +433,8 @@ static int evaluate_one(const mpt_problem *P, int k, const int *as, int flags, d
         int o = 0;
         for (int i = nv - 2 * n; i < nv; ++i) order[o++] = i;
         for (int i = 0; i < nv - 2 * n; ++i) order[o++] = i;
-        remove_redundant(P, nv, NA, Nb, centre, order, skip, keep, alias, xp, lpw, lpi, stats);
+        remove_redundant(P, nv, NA, Nb, centre, order, skip, keep, alias, xp, CA, Cb, scratch, scratch + R,
+                         cand, lpw, lpi, stats);
         /* constraint rows identical to a kept constraint facet: the walk crosses them too */
         for (int j = 0; j < nv; ++j) {
             int i = alias[j];
@@ -372,6 +448,10 @@ static int evaluate_one(const mpt_problem *P, int k, const int *as, int flags, d
         double *ro = rows_out + (size_t)q * n1;
         for (int c = 0; c < n; ++c) ro[c] = NA[(size_t)i * n + c];
         ro[n] = Nb[i];
+        if (witness_out) {
+            double *wo = witness_out + (size_t)q * n;
+            for (int c = 0; c < n; ++c) wo[c] = (flags & EVAL_MINIMAL) ? CA[(size_t)i * n + c] : NAN;
+        }
         ++q;
     }
     *n_rows = q;
@@ -380,14 +460,16 @@ static int evaluate_one(const mpt_problem *P, int k, const int *as, int flags, d
 
 int mpt_evaluate_batch(const mpt_problem *P, int n_cand, const int *offsets, const int *indices, int flags,
                        int *status, double *centres, double *radii, int *n_rows, int *row_ids, double *rows,
-                       double *lams, double *zs, int *n_aux, int *aux, double *dwork, int *iwork, long long *stats) {
+                       double *witness, double *lams, double *zs, int *n_aux, int *aux, double *dwork, int *iwork,
+                       long long *stats) {
     const int n = P->n, nz = P->nz, R = ROWS(P), n1 = n + 1;
     for (int c = 0; c < n_cand; ++c) {
         int k = offsets[c + 1] - offsets[c];
         radii[c] = -INFINITY;
         n_rows[c] = 0;
         status[c] = evaluate_one(P, k, indices + offsets[c], flags, centres + (size_t)c * n, radii + c, n_rows + c,
-                                 row_ids + (size_t)c * R, rows + (size_t)c * R * n1, lams + (size_t)c * nz * n1,
+                                 row_ids + (size_t)c * R, rows + (size_t)c * R * n1,
+                                 witness ? witness + (size_t)c * R * n : 0, lams + (size_t)c * nz * n1,
                                  zs + (size_t)c * nz * n1, n_aux + c, aux + (size_t)c * R, dwork, iwork, stats);
     }
     return 0;

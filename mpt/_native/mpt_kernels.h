@@ -60,11 +60,17 @@ enum { STAT_LP = 0, STAT_LP_ITER = 1, STAT_LP_FAIL = 2, STAT_COUNT = 4 };
 size_t mpt_work_doubles(int m, int n, int nz);
 size_t mpt_work_ints(int m, int n, int nz);
 
-/* aux[c][0..n_aux[c]): for FULL, constraint rows identical to a kept facet (also crossed by the walk);
- * for WEAK, the identically-zero rows whose lexicographic sign rejects the set (toggled by the walk). */
+/* Per candidate c (strides: R = m + 2n rows, n1 = n + 1):
+ *   rows[c][0..n_rows[c]) the half-spaces [a, b] (minimal with EVAL_MINIMAL), row_ids their sources,
+ *   witness[c][q] (optional) a point just beyond facet q and inside the other half-spaces,
+ *   lams[c] the multiplier law (|AS| x n1), zs[c] the optimiser law (nz x n1),
+ *   aux[c][0..n_aux[c]): for FULL, constraint rows identical to a kept facet (also crossed by the walk);
+ *   for WEAK, the identically-zero rows whose lexicographic sign rejects the set (toggled by the walk);
+ *   for LICQ, the rows of the linear dependency found (the walk removes one of them). */
 int mpt_evaluate_batch(const mpt_problem *P, int n_cand, const int *offsets, const int *indices, int flags,
                        int *status, double *centres, double *radii, int *n_rows, int *row_ids, double *rows,
-                       double *lams, double *zs, int *n_aux, int *aux, double *dwork, int *iwork, long long *stats);
+                       double *witness, double *lams, double *zs, int *n_aux, int *aux, double *dwork, int *iwork,
+                       long long *stats);
 
 /* ---- point location over a list of polytopes (rows of region r in offsets[r]..offsets[r+1]) ----
  * first[p]: lowest region with every row a'x <= b + tol_out (-1 if none);
