@@ -19,7 +19,7 @@ import threading
 from pathlib import Path
 
 SOURCE_DIR = Path(__file__).resolve().parent / "_native"
-SOURCES = ("lp.c", "mpqp.c")
+SOURCES = ("lp.c", "mpqp.c", "tree.c")
 HEADERS = ("mpt_kernels.h",)
 CFLAGS = ("-std=c99", "-O2", "-fPIC", "-shared", "-ffp-contract=off", "-fno-fast-math")
 
@@ -146,6 +146,33 @@ def _declare(lib: ctypes.CDLL) -> None:
         ctypes.POINTER(Problem), ctypes.c_int, c_int_p, c_int_p, ctypes.c_int,
         c_int_p, c_double_p, c_double_p, c_int_p, c_int_p, c_double_p, c_double_p, c_double_p, c_double_p,
         c_int_p, c_int_p, c_double_p, c_int_p, c_ll_p,
+    ]  # fmt: skip
+    lib.mpt_tree_work_doubles.restype = ctypes.c_size_t
+    lib.mpt_tree_work_doubles.argtypes = [ctypes.c_int, ctypes.c_int]
+    lib.mpt_tree_work_ints.restype = ctypes.c_size_t
+    lib.mpt_tree_work_ints.argtypes = [ctypes.c_int, ctypes.c_int]
+    lib.mpt_tree_classify.restype = None
+    lib.mpt_tree_classify.argtypes = [
+        ctypes.c_int, c_double_p, c_ll_p, c_int_p, ctypes.c_int, c_double_p, c_double_p, ctypes.c_int, c_int_p,
+        c_double_p, ctypes.c_double, ctypes.c_double, ctypes.c_int, c_int_p, c_double_p, c_double_p, c_double_p,
+        c_int_p, c_ll_p,
+    ]  # fmt: skip
+    lib.mpt_build_tree.restype = ctypes.c_int
+    lib.mpt_build_tree.argtypes = [
+        ctypes.c_int, ctypes.c_int, c_double_p, ctypes.c_int, c_ll_p, c_int_p, c_int_p, ctypes.c_int, c_double_p,
+        c_double_p, c_double_p, ctypes.c_int, ctypes.c_int, ctypes.c_double, ctypes.c_double, ctypes.c_int, ctypes.c_int,
+        ctypes.c_ulonglong, ctypes.c_int, ctypes.c_int, c_int_p, ctypes.c_longlong, c_ll_p, c_int_p, c_int_p, c_int_p,
+        c_int_p, c_double_p, c_int_p, c_int_p, c_ll_p,
+    ]  # fmt: skip
+    lib.mpt_region_support.restype = None
+    lib.mpt_region_support.argtypes = [
+        ctypes.c_int, c_double_p, ctypes.c_int, c_ll_p, c_int_p, c_double_p, ctypes.c_int, c_double_p, ctypes.c_int,
+        c_double_p, c_double_p, c_int_p, c_ll_p,
+    ]  # fmt: skip
+    lib.mpt_rows_valid.restype = None
+    lib.mpt_rows_valid.argtypes = [
+        ctypes.c_int, c_double_p, ctypes.c_int, c_ll_p, c_int_p, c_int_p, c_double_p, ctypes.c_double, ctypes.c_int,
+        c_int_p, c_double_p, c_int_p, c_ll_p,
     ]  # fmt: skip
     lib.mpt_locate.restype = None
     lib.mpt_locate.argtypes = [

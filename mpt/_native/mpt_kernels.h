@@ -78,4 +78,39 @@ int mpt_evaluate_batch(const mpt_problem *P, int n_cand, const int *offsets, con
 void mpt_locate(int n, long long n_regions, const long long *offsets, const double *A, const double *b,
                 long long n_points, const double *X, double tol_out, double tol_in, int *first, int *inner);
 
+/* ---- search-tree construction (tree.c) ----
+ * Regions are lists of signed references into hp (H x (n+1) rows [a, b]): +(h+1) is a_h'x <= b_h,
+ * -(h+1) the reverse.  For each region reg[i] with a point pts[i] of its part of the cell
+ * {cell rows, box}: side[i] bit 1 if that part reaches a'x < b - tol, bit 2 if it reaches
+ * a'x > b + tol (h = [a, b]); wl[i] / wr[i] points of it on the left / right. */
+size_t mpt_tree_work_doubles(int n, int max_rows);
+size_t mpt_tree_work_ints(int n, int max_rows);
+void mpt_tree_classify(int n, const double *hp, const long long *off, const int *refs, int nc, const double *cell,
+                       const double *h, int nreg, const int *reg, const double *pts, double tol, double reach,
+                       int max_iter, int *side, double *wl, double *wr, double *dwork, int *iwork, long long *stats);
+
+/* The whole law-labelled tree construction (offline; allocates).  node_hp holds original hyperplane
+ * indices (-1 for leaves), node_next the left child of internal nodes (right = left + 1) or the law of
+ * leaves.  Returns 0, or -1 (more than node_cap nodes), -2 (depth limit), -3 (no separating facet),
+ * -4 (out of memory). */
+int mpt_build_tree(int n, int H, const double *hp, int N, const long long *off, const int *refs, const int *law,
+                   int n_laws, const double *centres, const double *radii, const double *bbox, int max_candidates,
+                   int exact_candidates, double tol, double reach, int max_depth, int max_lp_iter,
+                   unsigned long long seed, int node_cap,
+                   int leaf_size, int *lists, long long list_cap, long long *list_len_out,
+                   int *node_hp, int *node_next, int *n_nodes_out, int *depth_max_out, double *depth_sum_out,
+                   int *n_leaves_out, int *empty_leaves_out, long long *stats);
+
+/* Support intervals of polytopes (signed references into hp) along D directions (rows of dirs):
+ * out[r] = [lo (D), hi (D)], clipped to the unit box's interval; work sizes as mpt_tree_work_*(n, max rows). */
+void mpt_region_support(int n, const double *hp, int N, const long long *off, const int *refs, const double *centres,
+                        int D, const double *dirs, int max_iter, double *out, double *dwork, int *iwork,
+                        long long *stats);
+
+/* Validity of half-spaces for polytopes (region merging): valid[k] = max over polytope k of the test
+ * row's a'x is <= b + tol. */
+void mpt_rows_valid(int n, const double *hp, int nchecks, const long long *poff, const int *prow,
+                    const int *test_ref, const double *pts, double tol, int max_iter, int *valid, double *dwork,
+                    int *iwork, long long *stats);
+
 #endif

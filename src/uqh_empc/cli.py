@@ -1,242 +1,50 @@
-"""The ``uqh-empc`` command line.
+"""The ``uqh-empc`` command line: the subcommand table and the dispatcher.
 
-Only this module configures logging or touches the process environment.
-User errors exit with status 2 and one line on stderr, never a traceback.
+Only this module configures logging or touches the process environment. Each subcommand lives
+in :mod:`uqh_empc.commands` (``configure(parser)``, ``run(args) -> exit status``) and is imported
+only when it runs. User errors exit with status 2 and one line on stderr, never a traceback.
 """
 
 from __future__ import annotations
 
-import argparse
-import contextlib
-import json
-import os
 import sys
-from collections.abc import Callable, Iterator, Sequence
-from pathlib import Path
+from collections.abc import Sequence
+from importlib import import_module
 
-EXIT_OK = 0
-EXIT_FAILED = 1
-EXIT_USAGE = 2
+from uqh_empc.commands._common import EXIT_FAILED, EXIT_OK, EXIT_USAGE, Parser, UserError
 
-DEFAULT_TABLES = "tables/seed"
-"""Default table-set directory (ARCHITECTURE.md section 4)."""
+__all__ = ["COMMANDS", "EXIT_FAILED", "EXIT_OK", "EXIT_USAGE", "build_parser", "main"]
 
-ALL_SEEDS = (0, 1, 2, 3, 4)
-"""Seeds of ``simulate --all``."""
-
-
-class UserError(Exception):
-    """An error caused by the user's input: reported as one line, exit status 2."""
-
-
-class _Parser(argparse.ArgumentParser):
-    """An argument parser whose usage errors are one line (exit status 2)."""
-
-    def error(self, message: str):  # noqa: D401 - argparse API
-        self.exit(EXIT_USAGE, f"{self.prog}: error: {message}\n")
-
-
-def _not_implemented(name: str) -> Callable[[argparse.Namespace], int]:
-    def run(args: argparse.Namespace) -> int:
-        raise UserError(f"'{name}' is not implemented yet")
-
-    return run
-
-
-def _flush_c_stdio() -> None:
-    """``fflush(NULL)``: push out what C code buffered in its ``stdout`` (no-op where libc is not reachable)."""
-    try:
-        import ctypes
-
-        ctypes.CDLL(None).fflush(None)
-    except (OSError, AttributeError, TypeError):
-        pass
-
-
-@contextlib.contextmanager
-def _quiet_stdout() -> Iterator[None]:
-    """Silence stdout around the solves: OSQP prints "Polishing not needed" even with verbose off.
-
-    OSQP writes through Python's ``sys.stdout`` (``PySys_WriteStdout``), which is redirected to
-    /dev/null; the file descriptor 1 is redirected too, for anything C code prints with ``printf``.
-    """
-    sys.stdout.flush()
-    _flush_c_stdio()
-    with open(os.devnull, "w", encoding="utf-8") as sink, contextlib.redirect_stdout(sink):
-        try:
-            saved = os.dup(1)
-        except OSError:  # no real fd 1 (e.g. an embedded interpreter)
-            yield
-            return
-        devnull = os.open(os.devnull, os.O_WRONLY)
-        try:
-            os.dup2(devnull, 1)
-            yield
-        finally:
-            _flush_c_stdio()  # what C code buffered goes to /dev/null, not to the restored stdout
-            os.dup2(saved, 1)
-            os.close(saved)
-            os.close(devnull)
-
-
-# ----------------------------------------------------------------------------------------------
-# simulate
-
-
-def _configure_simulate(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--scenario", metavar="NAME", help="S0, S1, S2, S3, S4, S5, S5-lit or S5-stress")
-    parser.add_argument("--controller", default="explicit", metavar="KIND", help="explicit (default) or online")
-    parser.add_argument("--seed", default="0", metavar="N", help="seed of the wind and sensor noise (default 0)")
-    parser.add_argument("--tables", default=DEFAULT_TABLES, metavar="DIR", help=f"table set (default {DEFAULT_TABLES})")
-    parser.add_argument("--plot", metavar="FILE.png", help="write the paper-style figure")
-    parser.add_argument("--csv", metavar="FILE", help="write the 100 Hz true-state log")
-    parser.add_argument("--json", action="store_true", help="print the metrics as one JSON object")
-    parser.add_argument("--all", action="store_true", help="run every scenario for seeds 0-4; print a pass/fail table")
-
-
-def _seed(text: str) -> int:
-    try:
-        seed = int(text)
-    except (TypeError, ValueError):
-        raise UserError(f"--seed must be a non-negative integer; got {text!r}") from None
-    if seed < 0:
-        raise UserError(f"--seed must be a non-negative integer; got {text!r}")
-    return seed
-
-
-def _scenario_names(args: argparse.Namespace) -> list[str]:
-    from uqh_empc.sim.scenarios import SCENARIO_NAMES
-
-    if args.all:
-        if args.scenario is not None:
-            raise UserError("--scenario cannot be combined with --all (it runs every scenario)")
-        if args.csv or args.plot:
-            raise UserError("--csv and --plot need a single run: use --scenario instead of --all")
-        return list(SCENARIO_NAMES)
-    if args.scenario is None:
-        raise UserError("--scenario is required (or --all)")
-    if args.scenario not in SCENARIO_NAMES:
-        raise UserError(f"unknown scenario {args.scenario!r}; known: {', '.join(SCENARIO_NAMES)}")
-    return [args.scenario]
-
-
-def _controller(args: argparse.Namespace):
-    """``("online", None)`` or ``("explicit", table_set)``."""
-    if args.controller == "online":
-        return "online", None
-    if args.controller != "explicit":
-        raise UserError(f"--controller must be 'explicit' or 'online'; got {args.controller!r}")
-    from uqh_empc import runtime
-
-    load_tables = getattr(runtime, "load_tables", None)
-    if load_tables is None:
-        raise UserError("explicit tables are not available yet: use --controller online")
-    path = Path(args.tables)
-    if not path.is_dir():
-        raise UserError(f"table set not found: {args.tables} is not a directory")
-    try:
-        return "explicit", load_tables(path)
-    except (OSError, ValueError, TypeError, KeyError) as exc:
-        raise UserError(f"cannot load the table set {args.tables}: {exc}") from None
-
-
-def _run_one(name: str, seed: int, kind: str, tables):
-    from uqh_empc.sim.metrics import evaluate
-    from uqh_empc.sim.scenarios import simulate
-
-    try:
-        with _quiet_stdout():
-            result = simulate(name, kind, seed=seed, tables=tables)
-    except ValueError as exc:  # e.g. a table set built from another configuration
-        raise UserError(f"{name}: {exc}") from None
-    return result, evaluate(result)
-
-
-def _print_metrics(metrics) -> None:
-    status = "PASS" if metrics.passed else "FAIL"
-    print(f"{metrics.scenario} seed {metrics.seed} ({metrics.controller}): {status}")
-    for c in metrics.criteria:
-        mark = {True: "ok  ", False: "FAIL", None: "n/a "}[c.passed]
-        value = "-" if c.value is None else f"{c.value:.6g}"
-        print(f"  {mark} {c.id:26s} {value:>12s} {c.relation} {c.threshold:g}   (reference {c.reference})")
-
-
-def _run_simulate(args: argparse.Namespace) -> int:
-    names = _scenario_names(args)
-    seeds = list(ALL_SEEDS) if args.all else [_seed(args.seed)]
-    if args.all and args.seed != "0":
-        raise UserError("--seed cannot be combined with --all (it runs seeds 0-4)")
-    kind, tables = _controller(args)
-    runs = [(name, seed) for name in names for seed in seeds]
-    progress = None
-    if args.all and sys.stderr.isatty():
-        from tqdm import tqdm
-
-        progress = tqdm(total=len(runs), file=sys.stderr, unit="run")
-    all_metrics = []
-    for name, seed in runs:
-        result, metrics = _run_one(name, seed, kind, tables)
-        all_metrics.append(metrics)
-        if progress is not None:
-            progress.set_postfix_str(f"{name} seed {seed}")
-            progress.update()
-        if args.csv:
-            from uqh_empc.sim.result import write_csv
-
-            write_csv(result, args.csv)
-        if args.plot:
-            from uqh_empc.plots import plot_result
-
-            plot_result(result, args.plot)
-    if progress is not None:
-        progress.close()
-    passed = all(m.passed for m in all_metrics)
-    if args.json:
-        if args.all:
-            payload = {"passed": passed, "controller": kind, "runs": [m.to_dict() for m in all_metrics]}
-        else:
-            payload = all_metrics[0].to_dict()
-        print(json.dumps(payload, allow_nan=False))
-    elif args.all:
-        print(f"{'scenario':10s} {'seed':>4s}  result  failed criteria")
-        for m in all_metrics:
-            failed = ", ".join(c.id for c in m.failed)
-            print(f"{m.scenario:10s} {m.seed:4d}  {'pass' if m.passed else 'FAIL':6s}  {failed}")
-        n_pass = sum(m.passed for m in all_metrics)
-        print(f"{n_pass}/{len(all_metrics)} runs passed ({kind} controller)")
-    else:
-        _print_metrics(all_metrics[0])
-    return EXIT_OK if passed else EXIT_FAILED
-
-
-COMMANDS: dict[str, tuple[str, Callable[[argparse.Namespace], int]]] = {
-    "build-tables": ("build the lookup tables of every controller of a configuration", _not_implemented("build-tables")),
-    "verify": ("check a table set against the online MPC (equivalence and coverage)", _not_implemented("verify")),
-    "simulate": ("run a closed-loop scenario of the paper (S0-S5)", _run_simulate),
-    "export-c": ("write a table set as C99 data files for the embedded runtime", _not_implemented("export-c")),
-    "info": ("print regions, laws, bytes and build time of a table set", _not_implemented("info")),
+COMMANDS: dict[str, tuple[str, str]] = {
+    "build-tables": ("build the lookup tables of every controller of a configuration", "build_tables"),
+    "verify": ("check a table set against the online MPC (equivalence and coverage)", "verify"),
+    "simulate": ("run a closed-loop scenario of the paper (S0-S5)", "simulate"),
+    "export-c": ("write a table set as C99 data files for the embedded runtime", "export_c"),
+    "info": ("print regions, laws, bytes and build time of a table set", "info"),
 }
-
-CONFIGURE: dict[str, Callable[[argparse.ArgumentParser], None]] = {
-    "simulate": _configure_simulate,
-}
-"""Per-command argument registration (commands without an entry take no options)."""
+"""name -> (help, module in uqh_empc.commands)."""
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(
-        prog="uqh-empc",
-        description="Explicit switching MPC for the UPATcopter quadrotor.",
-    )
+def _module(name: str):
+    try:
+        return import_module(f"uqh_empc.commands.{COMMANDS[name][1]}")
+    except ModuleNotFoundError as exc:
+        if exc.name == f"uqh_empc.commands.{COMMANDS[name][1]}":
+            return None  # not implemented yet
+        raise
+
+
+def build_parser() -> Parser:
     from uqh_empc import __version__
 
+    parser = Parser(prog="uqh-empc", description="Explicit switching MPC for the UPATcopter quadrotor.")
     parser.add_argument("--version", action="version", version=f"uqh-empc {__version__}")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=Parser)
     for name, (help_text, _) in COMMANDS.items():
         command = sub.add_parser(name, help=help_text, description=help_text)
-        configure = CONFIGURE.get(name)
-        if configure is not None:
-            configure(command)
+        module = _module(name)
+        if module is not None:
+            module.configure(command)
     return parser
 
 
@@ -246,9 +54,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.command is None:
         parser.print_help()
         return EXIT_USAGE
-    _, run = COMMANDS[args.command]
     try:
-        return run(args)
+        module = _module(args.command)
+        if module is None:
+            raise UserError(f"'{args.command}' is not implemented yet")
+        return module.run(args)
     except UserError as exc:
         print(f"uqh-empc {args.command}: error: {exc}", file=sys.stderr)
         return EXIT_USAGE

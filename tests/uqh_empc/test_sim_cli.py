@@ -103,10 +103,11 @@ def test_unknown_option_is_one_line(capsys):
 
 @pytest.fixture
 def one_short_scenario(monkeypatch):
+    from uqh_empc.commands import simulate
     from uqh_empc.sim import scenarios
 
     monkeypatch.setattr(scenarios, "SCENARIO_NAMES", ("S5-lit",))
-    monkeypatch.setattr(cli, "ALL_SEEDS", (0,))
+    monkeypatch.setattr(simulate, "ALL_SEEDS", (0,))
 
 
 def test_all_table(capsys, one_short_scenario):

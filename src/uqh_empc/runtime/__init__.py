@@ -17,6 +17,7 @@ from uqh_empc.runtime.estimator import (
 )
 from uqh_empc.runtime.source import LawSource, ModeModel, SlackLawSource
 from uqh_empc.runtime.status import Status, worst
+from uqh_empc.runtime.tables import ControllerTable, Evaluation, TableError, TableSet, embedded_bytes, load_tables
 
 __all__ = [
     "Status",
@@ -33,4 +34,10 @@ __all__ = [
     "Estimate",
     "Command",
     "Controller",
+    "TableError",
+    "TableSet",
+    "ControllerTable",
+    "Evaluation",
+    "load_tables",
+    "embedded_bytes",
 ]

@@ -1,0 +1,338 @@
+r"""Region search tree along facet-normal directions, with list leaves: :func:`build_region_tree`.
+
+The facet tree of :func:`mpt.tree.build_tree` splits by the regions' own facets. For
+strongly coupled partitions whose facets all differ slightly (the coupled attitude
+modes: about one hyperplane per region) each facet split cuts most regions of a node,
+and that tree grows without bound. Their facet normals do cluster, though, into a few
+hundred directions (the constraints of each axis, tilted a little by the coupling).
+
+This tree splits along those directions: each region's exact *support interval*
+``[min d'x, max d'x]`` along every direction ``d`` is computed once (two LPs), and a
+node splits at the threshold ``d' t <= c`` that balances its children (a k-d tree in
+the basis of the facet normals plus the coordinate axes). A region goes to a child
+when its interval reaches that side, so the child holds every region that can contain
+a point of its cell: exact, and a region that meets the cell's slabs without meeting
+the cell only costs a test. A node becomes a leaf when its regions share one law
+(a *law leaf*, labelled by one of its regions), or when at most ``leaf_size`` remain
+or no split makes progress (a *list leaf*: its regions are checked by their own
+half-spaces at query time, the first holding the point within the tolerance wins,
+else the least violated).
+
+A query costs one dot product per level plus the list checks; the tree resolves a
+region, whose laws give every output at once.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from mpt.reduce import ReducedPartition
+from mpt.tree import region_support
+
+LEAF = -1
+"""``node_hp`` of a leaf labelled by one region (``node_next`` is the region)."""
+LIST_LEAF = -2
+"""``node_hp`` of a list leaf (``node_next`` is the list)."""
+
+
+@dataclass(frozen=True)
+class RegionTreeSettings:
+    """Settings of :func:`build_region_tree`.
+
+    Parameters
+    ----------
+    leaf_size : int
+        A node with at most this many regions (of more than one law) is a list leaf.
+    progress : float
+        A split is taken only if its larger child has at most ``progress`` times the
+        node's regions; otherwise the node is a list leaf.
+    direction_cos : float
+        Facet normals with ``|cos| >= direction_cos`` share one split direction.
+    max_directions : int
+        Most populous normal clusters kept as directions (besides the axes).
+    split_tolerance : float
+        A region goes to the left of ``d' t <= c`` only if it reaches ``c - split_tolerance``
+        and to the right only if it reaches ``c + split_tolerance`` (normalised units), so
+        regions that merely touch a split plane (a fan of regions around a common vertex)
+        are not duplicated; one lying within the band goes left. A point within the band
+        of such a region is then located in a neighbour, whose law agrees there within the
+        law's Lipschitz constant times this tolerance (the optimiser is continuous).
+    max_depth : int
+    max_lp_iterations : int
+    """
+
+    leaf_size: int = 8
+    progress: float = 0.9
+    direction_cos: float = 0.99999
+    max_directions: int = 256
+    split_tolerance: float = 1e-9
+    max_depth: int = 64
+    max_lp_iterations: int = 2000
+
+    def __post_init__(self) -> None:
+        for name in ("leaf_size", "max_directions", "max_depth", "max_lp_iterations"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f"RegionTreeSettings.{name} must be a positive integer; got {value!r}")
+        if not (0.5 <= self.progress < 1.0):
+            raise ValueError(f"RegionTreeSettings.progress must lie in [0.5, 1); got {self.progress!r}")
+        if not (0.0 <= self.split_tolerance < 1e-6):
+            raise ValueError(f"RegionTreeSettings.split_tolerance must lie in [0, 1e-6); got {self.split_tolerance!r}")
+        if not (0.9 <= self.direction_cos <= 1.0):
+            raise ValueError(f"RegionTreeSettings.direction_cos must lie in [0.9, 1]; got {self.direction_cos!r}")
+
+    def record(self) -> dict[str, Any]:
+        return {k: getattr(self, k) for k in self.__dataclass_fields__}
+
+
+@dataclass(frozen=True, eq=False)
+class RegionTree:
+    """A binary search tree resolving the region of a point of the unit box.
+
+    Attributes
+    ----------
+    hyperplanes : (T, n + 1) ndarray
+        Split hyperplanes ``[d, c]`` (left: ``d' t <= c``).
+    node_hp : (K,) int32 ndarray
+        Split of an internal node; :data:`LEAF` or :data:`LIST_LEAF`.
+    node_next : (K,) int32 ndarray
+        Internal node: its left child (the right child is the next index; children come
+        after parents); leaf: its region; list leaf: its list.
+    list_offsets : (M + 1,) int64 ndarray
+    list_regions : (C,) int32 ndarray
+        List ``g`` holds the regions ``list_regions[list_offsets[g]:list_offsets[g + 1]]``, checked in order.
+    depth : int
+        Largest number of split tests on a root-to-leaf path.
+    worst_case_tests : int
+        Largest number of hyperplane tests of a query (splits plus every row of a list).
+    stats : dict
+    """
+
+    hyperplanes: np.ndarray
+    node_hp: np.ndarray
+    node_next: np.ndarray
+    list_offsets: np.ndarray
+    list_regions: np.ndarray
+    depth: int
+    worst_case_tests: int
+    stats: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def n_nodes(self) -> int:
+        return int(self.node_hp.shape[0])
+
+    def leaf_of(self, unit: np.ndarray) -> np.ndarray:
+        """Leaf node of each normalised point, vectorised over ``(P, n)``."""
+        unit = np.atleast_2d(np.asarray(unit, dtype=float))
+        node = np.zeros(unit.shape[0], dtype=np.int64)
+        A, b = self.hyperplanes[:, :-1], self.hyperplanes[:, -1]
+        for _ in range(self.depth):
+            h = self.node_hp[node]
+            idx = np.flatnonzero(h >= 0)
+            if idx.size == 0:
+                break
+            hi = h[idx]
+            right = np.einsum("ij,ij->i", A[hi], unit[idx]) > b[hi]
+            node[idx] = self.node_next[node[idx]] + right
+        return node
+
+    def locate(self, unit: np.ndarray, reduced: ReducedPartition, tol: float = 1e-9) -> np.ndarray:
+        """Region of each normalised point (no box check), shape ``(P,)``.
+
+        Parameters
+        ----------
+        unit : (P, n) ndarray
+        reduced : ReducedPartition
+            The partition the tree was built on (for the list checks).
+        tol : float
+            A list region holds a point when no row is violated by more than ``tol``.
+        """
+        unit = np.atleast_2d(np.asarray(unit, dtype=float))
+        node = self.leaf_of(unit)
+        region = self.node_next[node].astype(np.int64)
+        for i in np.flatnonzero(self.node_hp[node] == LIST_LEAF):
+            g = int(region[i])
+            cands = self.list_regions[self.list_offsets[g] : self.list_offsets[g + 1]]
+            region[i] = pick_region(reduced, cands, unit[i], tol)
+        return region
+
+
+def pick_region(reduced: ReducedPartition, candidates: np.ndarray, t: np.ndarray, tol: float) -> int:
+    """The first candidate region holding ``t`` within ``tol``, else the least violated (first of ties)."""
+    best, best_v = int(candidates[0]), np.inf
+    for r in candidates:
+        rows = reduced.region_halfspaces(int(r))
+        v = float(np.max(rows[:, :-1] @ t - rows[:, -1])) if rows.shape[0] else -np.inf
+        if v <= tol:
+            return int(r)
+        if v < best_v:
+            best, best_v = int(r), v
+    return best
+
+
+def split_directions(reduced: ReducedPartition, settings: RegionTreeSettings) -> tuple[np.ndarray, np.ndarray]:
+    """The coordinate axes, then representatives of the facet-normal clusters, largest first.
+
+    Returns
+    -------
+    directions : (D, n) ndarray
+        Unit rows.
+    of_hyperplane : (H,) int64 ndarray
+        The direction of each hyperplane of ``reduced`` (its cluster's, -1 if not kept; box
+        faces map to their axis).
+    """
+    n = reduced.n_theta
+    A = reduced.hyperplanes[:, :-1]
+    axis = (np.abs(A) > 1e-12).sum(axis=1) == 1
+    cluster = np.full(A.shape[0], -1, dtype=np.int64)
+    reps: list[np.ndarray] = []
+    sizes: list[int] = []
+    for h in np.flatnonzero(~axis):
+        a = A[h]
+        if reps:
+            cos = np.abs(np.asarray(reps) @ a)
+            i = int(np.argmax(cos))
+            if cos[i] >= settings.direction_cos:
+                sizes[i] += 1
+                cluster[h] = i
+                continue
+        cluster[h] = len(reps)
+        reps.append(a / np.linalg.norm(a))
+        sizes.append(1)
+    order = sorted(range(len(reps)), key=lambda i: (-sizes[i], i))[: settings.max_directions]
+    rank = np.full(len(reps) + 1, -1, dtype=np.int64)
+    rank[order] = n + np.arange(len(order))
+    of_hp = np.where(cluster >= 0, rank[cluster], -1)
+    of_hp[axis] = np.argmax(np.abs(A[axis]), axis=1)
+    return np.vstack([np.eye(n)] + [reps[i][None, :] for i in order]), of_hp
+
+
+def build_region_tree(reduced: ReducedPartition, settings: RegionTreeSettings | None = None) -> RegionTree:
+    """Build the region search tree of a reduced partition (leaves decided by the joint law).
+
+    Parameters
+    ----------
+    reduced : ReducedPartition
+    settings : RegionTreeSettings, optional
+
+    Returns
+    -------
+    RegionTree
+    """
+    if not isinstance(reduced, ReducedPartition):
+        raise TypeError(f"reduced must be an mpt.ReducedPartition; got {type(reduced).__name__}")
+    settings = settings or RegionTreeSettings()
+    n, N = reduced.n_theta, reduced.n_regions
+    dirs, _ = split_directions(reduced, settings)
+    lp_stats = np.zeros(4, dtype=np.longlong)
+    support = region_support(reduced, dirs, settings.max_lp_iterations, lp_stats)
+    lo_all, hi_all = support[:, 0, :], support[:, 1, :]
+    _, joint = np.unique(reduced.region_law, axis=0, return_inverse=True)
+    joint = joint.reshape(-1)
+    n_rows = np.diff(reduced.region_offsets)
+    clip = np.abs(dirs).sum(axis=1)
+
+    used: dict[tuple[int, float], int] = {}
+    node_hp: list[int] = [LEAF]
+    node_next: list[int] = [0]
+    list_off: list[int] = [0]
+    list_regions: list[int] = []
+    worst = depth_max = leaves = empty = 0
+    depth_sum = 0.0
+    queue = deque([(0, 0, -clip, clip.copy(), np.arange(N))])
+    while queue:
+        node, depth, clo, chi, members = queue.popleft()
+        laws = np.unique(joint[members])
+        split = None
+        if laws.size > 1 and members.size > settings.leaf_size and depth < settings.max_depth:
+            split = _best_split(lo_all[members], hi_all[members], clo, chi, settings.progress, settings.split_tolerance)
+        if split is None:
+            leaves += 1
+            depth_sum += depth
+            depth_max = max(depth_max, depth)
+            if laws.size <= 1:
+                empty += members.size == 0
+                node_hp[node], node_next[node] = LEAF, int(members[0]) if members.size else 0
+                worst = max(worst, depth)
+            else:
+                order = sorted(members.tolist(), key=lambda r: (-float(reduced.radii[r]), r))  # likelier first
+                node_hp[node], node_next[node] = LIST_LEAF, len(list_off) - 1
+                list_regions.extend(order)
+                list_off.append(len(list_regions))
+                worst = max(worst, depth + int(n_rows[members].sum()))
+            continue
+        d, c = split
+        h = used.setdefault((d, c), len(used))
+        left = len(node_hp)
+        node_hp[node], node_next[node] = h, left
+        node_hp += [LEAF, LEAF]
+        node_next += [0, 0]
+        lhi, rlo = chi.copy(), clo.copy()
+        lhi[d] = rlo[d] = c
+        right = hi_all[members, d] > c + settings.split_tolerance
+        to_left = (lo_all[members, d] < c - settings.split_tolerance) | ~right
+        queue.append((left, depth + 1, clo, lhi, members[to_left]))
+        queue.append((left + 1, depth + 1, rlo, chi, members[right]))
+    hps = np.zeros((len(used), n + 1))
+    for (d, c), h in used.items():
+        hps[h, :n], hps[h, n] = dirs[d], c
+    lens = np.diff(np.array(list_off))
+    stats = {
+        "nodes": len(node_hp),
+        "leaves": leaves,
+        "list_leaves": len(list_off) - 1,
+        "list_regions": len(list_regions),
+        "list_length_mean": float(lens.mean()) if lens.size else 0.0,
+        "list_length_max": int(lens.max()) if lens.size else 0,
+        "hyperplanes": len(used),
+        "directions": int(dirs.shape[0]),
+        "depth_max": depth_max,
+        "depth_mean": depth_sum / max(leaves, 1),
+        "empty_leaves": int(empty),
+        "lps": int(lp_stats[0]),
+        "lp_failures": int(lp_stats[2]),
+        "worst_case_tests": worst,
+    }
+    arrays = [
+        hps, np.array(node_hp, dtype=np.int32), np.array(node_next, dtype=np.int32),
+        np.array(list_off, dtype=np.int64), np.array(list_regions, dtype=np.int32),
+    ]  # fmt: skip
+    for a in arrays:
+        a.setflags(write=False)
+    return RegionTree(*arrays, depth=depth_max, worst_case_tests=worst, stats=stats)
+
+
+MAX_THRESHOLDS = 48
+"""Candidate thresholds per direction at a node with many regions (quantiles of the upper ends)."""
+
+
+def _best_split(lo: np.ndarray, hi: np.ndarray, clo: np.ndarray, chi: np.ndarray, progress: float, tol: float):
+    """The direction and threshold minimising the larger child (ties: fewer duplicates).
+
+    Thresholds are the upper ends of the regions' intervals inside the cell (at most
+    :data:`MAX_THRESHOLDS` quantiles of them per direction), scored without the regions that
+    fall inside the tolerance band on both sides (they go left). All directions are scored at
+    once: the sorted columns are shifted apart so that one search serves them all.
+    Returns None when no split leaves the larger child at most ``progress`` times the node.
+    """
+    k, D = lo.shape
+    lo_s, hi_s = np.sort(lo, axis=0), np.sort(hi, axis=0)
+    cand = hi_s if k <= MAX_THRESHOLDS else hi_s[np.linspace(0, k - 1, MAX_THRESHOLDS).astype(np.int64)]
+    shift = (float(np.abs(clo).max() + np.abs(chi).max()) + 1.0) * 2.0 * np.arange(D)
+    lo_flat = (lo_s + shift).T.reshape(-1)  # sorted: columns ascending, then shifted apart
+    hi_flat = (hi_s + shift).T.reshape(-1)
+    base = np.arange(D, dtype=np.int64) * k
+    q = cand + shift
+    n_left = np.searchsorted(lo_flat, (q - tol).reshape(-1), side="left").reshape(q.shape) - base
+    n_right = k - (np.searchsorted(hi_flat, (q + tol).reshape(-1), side="right").reshape(q.shape) - base)
+    larger = np.maximum(n_left, n_right)
+    key = larger * (2 * k + 1) + (n_left + n_right)
+    key = np.where((cand > clo) & (cand < chi), key, np.iinfo(np.int64).max)
+    i, d = np.unravel_index(int(np.argmin(key)), key.shape)
+    if key[i, d] == np.iinfo(np.int64).max or larger[i, d] > progress * k:
+        return None
+    return int(d), float(cand[i, d])

@@ -1,0 +1,248 @@
+r"""Complexity reduction of a partition for lookup tables: :func:`reduce_partition`.
+
+Keeps only some outputs of the optimiser law (the first move) and, **per
+output component**, merges the scalar laws that agree within a tolerance, so
+that regions sharing a component law share one stored law. Near-decoupled
+problems (such as the three attitude axes) have few distinct laws per
+component even when the joint first move has many: the number of joint laws
+is close to the product of the per-component counts. Region half-spaces are
+stored as references to deduplicated hyperplanes (neighbouring regions share
+their common facet).
+
+All data stays in the normalised coordinates of the partition
+(``vartheta = (theta - center) / scale``, unit box, unit-norm rows).
+
+.. math::
+
+    u_j(\vartheta) = \ell_{j, l_j(r)}^\top [\vartheta; 1] \quad (\vartheta \in \text{region } r), \qquad
+    \text{region } r = \{\vartheta : s_{rk}\, h_{i_{rk}}^\top [\vartheta; -1] \le 0\ \forall k\}.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from mpt.partition import Partition
+from mpt.tolerances import Tolerances
+
+
+@dataclass(frozen=True, eq=False)
+class ReducedPartition:
+    """A partition reduced to unique output laws over shared hyperplanes.
+
+    Attributes
+    ----------
+    center, scale : (n,) ndarray
+        The normalisation (free parameters only; the box is ``center +- scale``).
+    laws : tuple of (L_j, n + 1) ndarray
+        Unique scalar laws of each output ``j``, ``u_j = laws[j][l] @ [vartheta; 1]``,
+        in order of first use.
+    hyperplanes : (H, n + 1) ndarray
+        Unique hyperplanes ``[a, b]`` (``|a| = 1``, first component above 1e-9 in
+        magnitude positive), in order of first use.
+    region_offsets : (N + 1,) int64 ndarray
+    region_rows : (Q,) int32 ndarray
+        Signed references: ``+(h + 1)`` is ``a_h' x <= b_h``, ``-(h + 1)`` is ``-a_h' x <= -b_h``.
+    region_law : (N, n_out) int32 ndarray
+        Law of each region for each output.
+    centres : (N, n) ndarray
+        An interior point of each region (its Chebyshev centre).
+    radii : (N,) ndarray
+    law_tolerance, hyperplane_tolerance : float
+        The absolute tolerances used to merge laws and hyperplanes.
+    counts : dict
+        Before/after counts: regions, laws, halfspace rows, hyperplanes.
+    """
+
+    center: np.ndarray
+    scale: np.ndarray
+    laws: tuple[np.ndarray, ...]
+    hyperplanes: np.ndarray
+    region_offsets: np.ndarray
+    region_rows: np.ndarray
+    region_law: np.ndarray
+    centres: np.ndarray
+    radii: np.ndarray
+    law_tolerance: float
+    hyperplane_tolerance: float
+    counts: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def n_regions(self) -> int:
+        return int(self.region_law.shape[0])
+
+    @property
+    def n_outputs(self) -> int:
+        return len(self.laws)
+
+    @property
+    def n_laws(self) -> tuple[int, ...]:
+        """Distinct laws per output."""
+        return tuple(int(l.shape[0]) for l in self.laws)
+
+    @property
+    def n_theta(self) -> int:
+        return int(self.center.shape[0])
+
+    def region_halfspaces(self, r: int) -> np.ndarray:
+        """Half-spaces ``[a, b]`` of region ``r``, shape ``(q, n + 1)``."""
+        refs = self.region_rows[self.region_offsets[r] : self.region_offsets[r + 1]]
+        return _signed_rows(self.hyperplanes, refs)
+
+    def all_halfspaces(self) -> np.ndarray:
+        """Half-spaces of every region, concatenated in region order, shape ``(Q, n + 1)``."""
+        return _signed_rows(self.hyperplanes, self.region_rows)
+
+    def locate(self, unit: np.ndarray, tol: float) -> np.ndarray:
+        """Sequential search: first region holding each normalised point (-1 if none).
+
+        Parameters
+        ----------
+        unit : (P, n) ndarray
+        tol : float
+            Facet slack (normalised distance).
+        """
+        from mpt import native
+
+        unit = np.ascontiguousarray(np.atleast_2d(unit), dtype=float)
+        rows = np.ascontiguousarray(self.all_halfspaces())
+        A = np.ascontiguousarray(rows[:, :-1])
+        b = np.ascontiguousarray(rows[:, -1])
+        first = np.empty(unit.shape[0], dtype=np.intc)
+        inner = np.empty(unit.shape[0], dtype=np.intc)
+        offsets = np.ascontiguousarray(self.region_offsets, dtype=np.longlong)
+        native.library().mpt_locate(
+            self.n_theta, self.n_regions, native.ptr(offsets, native.ctypes.c_longlong), native.ptr(A),
+            native.ptr(b), unit.shape[0], native.ptr(unit), tol, tol,
+            native.ptr(first, native.ctypes.c_int), native.ptr(inner, native.ctypes.c_int),
+        )  # fmt: skip
+        return first
+
+    def evaluate(self, laws: np.ndarray, unit: np.ndarray) -> np.ndarray:
+        """Evaluate per-output laws ``laws[i, j]`` at ``unit[i]`` (NaN where negative), shape ``(P, n_out)``.
+
+        Parameters
+        ----------
+        laws : (P, n_out) int ndarray
+            Law index per point and output (e.g. ``region_law[region]``).
+        unit : (P, n) ndarray
+        """
+        unit = np.atleast_2d(unit)
+        laws = np.atleast_2d(np.asarray(laws))
+        out = np.full(laws.shape, np.nan)
+        for j, table in enumerate(self.laws):
+            ok = laws[:, j] >= 0
+            L = table[laws[ok, j]]
+            out[ok, j] = np.einsum("pj,pj->p", L[:, :-1], unit[ok]) + L[:, -1]
+        return out
+
+
+def _signed_rows(hyperplanes: np.ndarray, refs: np.ndarray) -> np.ndarray:
+    refs = np.asarray(refs)
+    sign = np.where(refs > 0, 1.0, -1.0)
+    return hyperplanes[np.abs(refs) - 1] * sign[:, None]
+
+
+def _canonical_sign(rows: np.ndarray) -> np.ndarray:
+    """+1 or -1 per row so that the first coefficient above 1e-9 in magnitude becomes positive."""
+    a = rows[:, :-1]
+    big = np.abs(a) > 1e-9
+    first = np.argmax(big, axis=1)
+    lead = a[np.arange(a.shape[0]), first]
+    return np.where(lead >= 0, 1.0, -1.0)
+
+
+def _dedup(rows: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray]:
+    """Merge rows (flattened vectors) that agree within ``tol`` (max-norm); first occurrence wins.
+
+    Returns the unique rows (in order of first occurrence) and the index of each input row's
+    representative. Rows are bucketed on a grid 1000 times coarser than ``tol``; rows that
+    agree within ``tol`` but straddle a grid line stay separate (harmless: one more copy).
+    """
+    if rows.shape[0] == 0:
+        return rows.copy(), np.zeros(0, dtype=np.int64)
+    quantum = 1e3 * tol if tol > 0 else 0.0
+    keys = np.round(rows / quantum).astype(np.int64) if quantum > 0 else None
+    buckets: dict[bytes, list[int]] = {}
+    rep = np.empty(rows.shape[0], dtype=np.int64)
+    unique: list[int] = []
+    for i in range(rows.shape[0]):
+        key = keys[i].tobytes() if keys is not None else rows[i].tobytes()
+        members = buckets.setdefault(key, [])
+        for u in members:
+            if np.max(np.abs(rows[unique[u]] - rows[i])) <= tol:
+                rep[i] = u
+                break
+        else:
+            members.append(len(unique))
+            rep[i] = len(unique)
+            unique.append(i)
+    return rows[unique].copy(), rep
+
+
+def reduce_partition(
+    partition: Partition,
+    outputs: slice | np.ndarray | None = None,
+    tolerances: Tolerances | None = None,
+) -> ReducedPartition:
+    """Reduce a partition to unique output laws over deduplicated hyperplanes.
+
+    Parameters
+    ----------
+    partition : Partition
+    outputs : slice or index array, optional
+        Rows of the optimiser law to keep (e.g. ``slice(0, n_u)`` for the
+        first move); all by default.
+    tolerances : Tolerances, optional
+        ``law`` (relative to the largest law coefficient) and ``hyperplane``
+        (absolute, unit rows) merge tolerances; the partition's by default.
+
+    Returns
+    -------
+    ReducedPartition
+    """
+    if not isinstance(partition, Partition):
+        raise TypeError(f"partition must be an mpt.Partition; got {type(partition).__name__}")
+    tol = tolerances or partition.tolerances
+    outputs = slice(None) if outputs is None else outputs
+    laws_full = partition.laws_unit[:, outputs, :]
+    N, n_out = laws_full.shape[0], laws_full.shape[1]
+    scale = float(np.max(np.abs(laws_full))) if N else 1.0
+    law_tol = tol.law * max(scale, 1.0)
+    laws = []
+    region_law = np.zeros((N, n_out), dtype=np.int32)
+    for j in range(n_out):
+        unique, rep = _dedup(laws_full[:, j, :], law_tol)
+        laws.append(np.ascontiguousarray(unique))
+        region_law[:, j] = rep
+    rows = np.column_stack([partition.A_unit, partition.b_unit])
+    sign = _canonical_sign(rows) if rows.shape[0] else np.zeros(0)
+    hps, rep = _dedup(rows * sign[:, None], tol.hyperplane)
+    refs = ((rep + 1) * sign).astype(np.int32)
+    norm = partition.normalization
+    free = norm.free
+    joint = np.unique(region_law, axis=0).shape[0] if N else 0
+    counts = {
+        "regions": N,
+        "laws_before": N,
+        "laws": [int(l.shape[0]) for l in laws],
+        "joint_laws": int(joint),
+        "halfspaces": int(rows.shape[0]),
+        "hyperplanes": int(hps.shape[0]),
+    }
+    arrays = dict(
+        center=norm.center[free].copy(),
+        scale=norm.scale[free].copy(),
+        hyperplanes=np.ascontiguousarray(hps),
+        region_offsets=partition.row_offsets.astype(np.int64).copy(),
+        region_rows=refs,
+        region_law=region_law,
+        centres=partition.centres_unit.copy(),
+        radii=partition.radii.copy(),
+    )
+    for a in (*arrays.values(), *laws):
+        a.setflags(write=False)
+    return ReducedPartition(**arrays, laws=tuple(laws), law_tolerance=law_tol, hyperplane_tolerance=tol.hyperplane, counts=counts)

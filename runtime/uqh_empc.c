@@ -1,0 +1,500 @@
+/*
+ * uqh_empc.c - embeddable C99 evaluator of the uqh-empc explicit MPC tables.
+ * See uqh_empc.h for the API and docs/table-format.md for the contract implemented here.
+ *
+ * No malloc, no stdio, no recursion, no libm; only <stdint.h> and <stddef.h>.
+ */
+#include "uqh_empc.h"
+
+/* The law index and the offsets are int32; int must hold them (C99 only promises 16 bits). */
+typedef char uqh_empc_int_holds_int32[(sizeof(int) >= sizeof(int32_t)) ? 1 : -1];
+
+#define UQH_EMPC_BAD (-UQH_EMPC_STATUS_BAD_TABLE)
+
+#if defined(UQH_EMPC_USE_FLOAT) || defined(UQH_EMPC_STORAGE_FLOAT)
+/* In float, t = (theta - center) * inv_scale carries a few float rounding errors (and a
+ * float 1 + 1e-9 is 1): a parameter clipped to the box must never be refused, so the box
+ * check uses at least 1 + 2^-20 (about 8 float ulps of 1). The double build uses the
+ * table's 1 + box_tolerance exactly, as the contract does. */
+#define UQH_EMPC_MIN_BOX_LIMIT ((uqh_empc_real)1.00000095367431640625)
+#endif
+
+/* Finite without libm: x - x is 0 for a finite x and NaN for an infinity or a NaN. */
+static int uqh_empc_finite(uqh_empc_real x)
+{
+    return (x - x) == (uqh_empc_real)0;
+}
+
+static int uqh_empc_all_finite(const uqh_empc_real *x, int32_t n)
+{
+    int32_t i;
+    for (i = 0; i < n; ++i) {
+        if (!uqh_empc_finite(x[i])) {
+            return 0;
+        }
+    }
+    return 1;
+}
+
+static uqh_empc_real uqh_empc_abs(uqh_empc_real x)
+{
+    return x < (uqh_empc_real)0 ? -x : x;
+}
+
+/* a * b fits int32 and equals len (a >= 0, b >= 1) */
+static int uqh_empc_len_ok(int32_t len, int32_t a, int32_t b)
+{
+    return a >= 0 && a <= INT32_MAX / b && len == a * b;
+}
+
+/* The O(1) checks of every call: dimensions, lengths, pointers, the ends of the offsets. */
+static int uqh_empc_descriptor_ok(const uqh_empc_controller *c)
+{
+    int32_t w, j;
+    if (c == NULL || c->center == NULL || c->inv_scale == NULL || c->laws == NULL || c->tree_hp == NULL ||
+        c->node_hp == NULL || c->node_next == NULL || c->list_offsets == NULL || c->list_regions == NULL ||
+        c->hyperplanes == NULL || c->region_offsets == NULL || c->region_rows == NULL || c->region_law == NULL) {
+        return 0;
+    }
+    if (c->n_theta < 1 || c->n_theta > UQH_EMPC_MAX_THETA || c->n_u < 1 || c->n_u > UQH_EMPC_MAX_OUTPUTS ||
+        c->n_laws < 1 || c->n_nodes < 1 || c->tree_depth < 0 || c->n_lists < 0 || c->n_lists == INT32_MAX ||
+        c->n_regions < 1 || c->n_regions == INT32_MAX) {
+        return 0;
+    }
+    w = c->n_theta + 1;
+    if (c->len_center != c->n_theta || !uqh_empc_len_ok(c->len_laws, c->n_laws, w) ||
+        !uqh_empc_len_ok(c->len_tree_hp, c->n_tree_hp, w) || c->len_nodes != c->n_nodes ||
+        c->len_list_offsets != c->n_lists + 1 || !uqh_empc_len_ok(c->len_hyperplanes, c->n_hyperplanes, w) ||
+        c->len_region_offsets != c->n_regions + 1 || !uqh_empc_len_ok(c->len_region_law, c->n_regions, c->n_u)) {
+        return 0;
+    }
+    if (c->list_offsets[0] != 0 || c->list_offsets[c->n_lists] != c->len_list_regions || c->len_list_regions < 0 ||
+        c->region_offsets[0] != 0 || c->region_offsets[c->n_regions] != c->len_region_rows ||
+        c->len_region_rows < 0) {
+        return 0;
+    }
+    if (c->law_offsets[0] != 0 || c->law_offsets[c->n_u] != c->n_laws) {
+        return 0;
+    }
+    for (j = 0; j < c->n_u; ++j) {
+        if (c->law_offsets[j + 1] <= c->law_offsets[j] || c->law_offsets[j + 1] > c->n_laws) {
+            return 0; /* every output has at least one law */
+        }
+    }
+    /* also false for a NaN; a negative list_tol (shrunken regions: more pass 2) is harmless */
+    return uqh_empc_finite(c->box_tol) && c->box_tol >= (uqh_empc_real)0 && uqh_empc_finite(c->list_tol);
+}
+
+/* sum_{i<n} a[i] * t[i], left to right */
+static uqh_empc_real uqh_empc_dot(const uqh_empc_store *a, const uqh_empc_real *t, int32_t n)
+{
+    uqh_empc_real s = (uqh_empc_real)a[0] * t[0];
+    int32_t i;
+    for (i = 1; i < n; ++i) {
+        s += (uqh_empc_real)a[i] * t[i];
+    }
+    return s;
+}
+
+/* Span [lo, hi) of offsets o[i], o[i+1] inside [0, length], or 0. */
+static int uqh_empc_span(const int32_t *o, int32_t i, int32_t length, int32_t *lo, int32_t *hi)
+{
+    *lo = o[i];
+    *hi = o[i + 1];
+    return *lo >= 0 && *hi >= *lo && *hi <= length;
+}
+
+/* The rows of region r at t, v = a . t - b (or b - a . t), in the contract's order: *held is 1
+ * when every row has v <= list_tol (also for a region without rows, *worst then untouched),
+ * *worst the largest v of the rows tested: all of them, unless stop leaves the region at its
+ * first row with v > list_tol. Returns 0 for a bad index. */
+static int uqh_empc_region_rows(const uqh_empc_controller *c, int32_t r, const uqh_empc_real *t, int stop,
+                                uqh_empc_real *worst, int *held)
+{
+    const int32_t n = c->n_theta;
+    int32_t lo, hi, q;
+    *held = 1;
+    if (r < 0 || r >= c->n_regions || !uqh_empc_span(c->region_offsets, r, c->len_region_rows, &lo, &hi)) {
+        return 0;
+    }
+    for (q = lo; q < hi; ++q) {
+        const int32_t ref = c->region_rows[q];
+        const uqh_empc_store *a;
+        uqh_empc_real s, v;
+        if (ref == 0 || ref < -c->n_hyperplanes || ref > c->n_hyperplanes) {
+            return 0; /* (so ref > INT32_MIN and -ref is defined) */
+        }
+        a = c->hyperplanes + (size_t)((ref > 0 ? ref : -ref) - 1) * (size_t)(n + 1);
+        s = uqh_empc_dot(a, t, n);
+        v = ref > 0 ? s - (uqh_empc_real)a[n] : (uqh_empc_real)a[n] - s;
+        if (q == lo || v > *worst) {
+            *worst = v;
+        }
+        if (!(v <= c->list_tol)) {
+            *held = 0;
+            if (stop) {
+                break;
+            }
+        }
+    }
+    return 1;
+}
+
+/* The region of list g at t: the first holding t, else the least violated (first of ties). */
+static int32_t uqh_empc_pick(const uqh_empc_controller *c, int32_t g, const uqh_empc_real *t)
+{
+    int32_t lo, hi, e, best = -1;
+    uqh_empc_real worst = 0, least = 0;
+    int held;
+    if (g < 0 || g >= c->n_lists || !uqh_empc_span(c->list_offsets, g, c->len_list_regions, &lo, &hi) || hi == lo) {
+        return UQH_EMPC_BAD;
+    }
+    for (e = lo; e < hi; ++e) { /* pass 1 */
+        if (!uqh_empc_region_rows(c, c->list_regions[e], t, 1, &worst, &held)) {
+            return UQH_EMPC_BAD;
+        }
+        if (held) {
+            return c->list_regions[e];
+        }
+    }
+    /* pass 2: t is in none of them (a numerical gap); each has a row, else it would hold */
+    for (e = lo; e < hi; ++e) {
+        (void)uqh_empc_region_rows(c, c->list_regions[e], t, 0, &worst, &held); /* indices checked in pass 1 */
+        if (e == lo || worst < least) {
+            least = worst;
+            best = c->list_regions[e];
+        }
+    }
+    return best;
+}
+
+/* The contract's point location of the normalised point t: the region, or UQH_EMPC_BAD. */
+static int32_t uqh_empc_locate(const uqh_empc_controller *c, const uqh_empc_real *t)
+{
+    const int32_t n = c->n_theta;
+    int32_t k = 0; /* node index, always in [0, n_nodes) */
+    int32_t d, h, next;
+
+    for (d = 0; d < c->tree_depth; ++d) {
+        const uqh_empc_store *a;
+        h = c->node_hp[k];
+        next = c->node_next[k];
+        if (h < 0) {
+            break; /* a leaf (or an invalid code, refused below) */
+        }
+        /* the split exists; the children follow their parent and exist */
+        if (h >= c->n_tree_hp || next <= k || next >= c->n_nodes - 1) {
+            return UQH_EMPC_BAD;
+        }
+        a = c->tree_hp + (size_t)h * (size_t)(n + 1);
+        k = (uqh_empc_dot(a, t, n) <= (uqh_empc_real)a[n]) ? next : next + 1;
+    }
+    h = c->node_hp[k];
+    next = c->node_next[k];
+    if (h == UQH_EMPC_LEAF) {
+        return (next >= 0 && next < c->n_regions) ? next : UQH_EMPC_BAD;
+    }
+    if (h == UQH_EMPC_LIST_LEAF) {
+        return uqh_empc_pick(c, next, t);
+    }
+    return UQH_EMPC_BAD; /* an internal node after tree_depth tests (corrupted), or an invalid code */
+}
+
+/* Checks, normalisation and point location: the region (>= 0) or the negated status. */
+static int32_t uqh_empc_normalise_locate(const uqh_empc_controller *c, const uqh_empc_real *theta,
+                                         uqh_empc_real *t)
+{
+    uqh_empc_real limit;
+    int32_t n, i;
+    if (theta == NULL || !uqh_empc_descriptor_ok(c)) {
+        return UQH_EMPC_BAD;
+    }
+    n = c->n_theta;
+    if (!uqh_empc_all_finite(theta, n)) {
+        return -UQH_EMPC_STATUS_NON_FINITE;
+    }
+    limit = (uqh_empc_real)1 + c->box_tol;
+#ifdef UQH_EMPC_MIN_BOX_LIMIT
+    if (limit < UQH_EMPC_MIN_BOX_LIMIT) {
+        limit = UQH_EMPC_MIN_BOX_LIMIT;
+    }
+#endif
+    for (i = 0; i < n; ++i) {
+        t[i] = (theta[i] - (uqh_empc_real)c->center[i]) * (uqh_empc_real)c->inv_scale[i];
+    }
+    for (i = 0; i < n; ++i) {
+        /* also false for a NaN t (a corrupted centre or scale) */
+        if (!(t[i] <= limit && t[i] >= -limit)) {
+            return -UQH_EMPC_STATUS_OUTSIDE_BOX;
+        }
+    }
+    return uqh_empc_locate(c, t);
+}
+
+int uqh_empc_region(const uqh_empc_controller *c, const uqh_empc_real *theta)
+{
+    uqh_empc_real t[UQH_EMPC_MAX_THETA];
+    return (int)uqh_empc_normalise_locate(c, theta, t);
+}
+
+int uqh_empc_evaluate(const uqh_empc_controller *c, const uqh_empc_real *theta, uqh_empc_real *du0,
+                      int32_t *law_per_output)
+{
+    uqh_empc_real t[UQH_EMPC_MAX_THETA];
+    uqh_empc_real out[UQH_EMPC_MAX_OUTPUTS];
+    int32_t laws[UQH_EMPC_MAX_OUTPUTS];
+    int32_t r, j, index = 0, radix = 1;
+
+    if (du0 == NULL) {
+        return UQH_EMPC_BAD;
+    }
+    r = uqh_empc_normalise_locate(c, theta, t);
+    if (r < 0) {
+        return (int)r;
+    }
+    for (j = 0; j < c->n_u; ++j) {
+        const int32_t count = c->law_offsets[j + 1] - c->law_offsets[j];
+        const int32_t law = c->region_law[(size_t)r * (size_t)c->n_u + (size_t)j];
+        const uqh_empc_store *row;
+        if (law < 0 || law >= count) {
+            return UQH_EMPC_BAD;
+        }
+        row = c->laws + (size_t)(c->law_offsets[j] + law) * (size_t)(c->n_theta + 1);
+        out[j] = uqh_empc_dot(row, t, c->n_theta) + (uqh_empc_real)row[c->n_theta];
+        laws[j] = law;
+        /* mixed radix: index += law * prod_{i<j} count_i, with no int32 overflow */
+        if (law > (INT32_MAX - index) / radix) {
+            return UQH_EMPC_BAD;
+        }
+        index += law * radix;
+        if (j + 1 < c->n_u) {
+            if (radix > INT32_MAX / count) {
+                return UQH_EMPC_BAD;
+            }
+            radix *= count;
+        }
+    }
+    for (j = 0; j < c->n_u; ++j) {
+        du0[j] = out[j];
+        if (law_per_output != NULL) {
+            law_per_output[j] = laws[j];
+        }
+    }
+    return (int)index;
+}
+
+int uqh_empc_clip(const uqh_empc_controller *c, const uqh_empc_real *theta, uqh_empc_real *out,
+                  uint32_t *clipped_mask)
+{
+    int32_t i, n, count = 0;
+    uint32_t mask = 0;
+    if (c == NULL || theta == NULL || out == NULL || c->theta_lo == NULL || c->theta_hi == NULL ||
+        c->n_theta < 1 || c->n_theta > UQH_EMPC_MAX_THETA || c->len_center != c->n_theta) {
+        return UQH_EMPC_BAD;
+    }
+    n = c->n_theta;
+    if (!uqh_empc_all_finite(theta, n)) {
+        return -UQH_EMPC_STATUS_NON_FINITE;
+    }
+    for (i = 0; i < n; ++i) {
+        const uqh_empc_real lo = (uqh_empc_real)c->theta_lo[i], hi = (uqh_empc_real)c->theta_hi[i];
+        uqh_empc_real v = theta[i];
+        if (v < lo) {
+            v = lo;
+        } else if (v > hi) {
+            v = hi;
+        } else {
+            out[i] = v;
+            continue;
+        }
+        out[i] = v;
+        ++count;
+        if (i < 32) {
+            mask |= (uint32_t)1u << i;
+        }
+    }
+    if (clipped_mask != NULL) {
+        *clipped_mask = mask;
+    }
+    return (int)count;
+}
+
+int uqh_empc_check(const uqh_empc_controller *c)
+{
+    int32_t k, g, r, j, lo, hi, e;
+    uqh_empc_real worst;
+    int held;
+    if (!uqh_empc_descriptor_ok(c)) {
+        return UQH_EMPC_STATUS_BAD_TABLE;
+    }
+    for (k = 0; k < c->n_nodes; ++k) {
+        const int32_t h = c->node_hp[k], next = c->node_next[k];
+        const int ok = h >= 0 ? (h < c->n_tree_hp && next > k && next < c->n_nodes - 1)
+                              : h == UQH_EMPC_LEAF ? (next >= 0 && next < c->n_regions)
+                                                   : (h == UQH_EMPC_LIST_LEAF && next >= 0 && next < c->n_lists);
+        if (!ok) {
+            return UQH_EMPC_STATUS_BAD_TABLE;
+        }
+    }
+    if (c->tree_depth == 0 && c->node_hp[0] >= 0) {
+        return UQH_EMPC_STATUS_BAD_TABLE;
+    }
+    for (g = 0; g < c->n_lists; ++g) {
+        if (!uqh_empc_span(c->list_offsets, g, c->len_list_regions, &lo, &hi) || hi == lo) {
+            return UQH_EMPC_STATUS_BAD_TABLE;
+        }
+        for (e = lo; e < hi; ++e) {
+            if (c->list_regions[e] < 0 || c->list_regions[e] >= c->n_regions) {
+                return UQH_EMPC_STATUS_BAD_TABLE;
+            }
+        }
+    }
+    for (r = 0; r < c->n_regions; ++r) {
+        /* the rows' references, at the centre t = 0 (the values do not matter) */
+        static const uqh_empc_real zero[UQH_EMPC_MAX_THETA] = {0};
+        if (!uqh_empc_region_rows(c, r, zero, 0, &worst, &held)) {
+            return UQH_EMPC_STATUS_BAD_TABLE;
+        }
+        for (j = 0; j < c->n_u; ++j) {
+            const int32_t law = c->region_law[(size_t)r * (size_t)c->n_u + (size_t)j];
+            if (law < 0 || law >= c->law_offsets[j + 1] - c->law_offsets[j]) {
+                return UQH_EMPC_STATUS_BAD_TABLE;
+            }
+        }
+    }
+    return UQH_EMPC_STATUS_OK;
+}
+
+int uqh_empc_worst_case_tests(const uqh_empc_controller *c)
+{
+    int32_t g, e, most = 0;
+    if (uqh_empc_check(c) != UQH_EMPC_STATUS_OK) {
+        return -1;
+    }
+    for (g = 0; g < c->n_lists; ++g) {
+        int32_t rows = 0;
+        for (e = c->list_offsets[g]; e < c->list_offsets[g + 1]; ++e) {
+            const int32_t r = c->list_regions[e];
+            const int32_t count = c->region_offsets[r + 1] - c->region_offsets[r];
+            if (count > INT32_MAX - rows) {
+                return -1;
+            }
+            rows += count;
+        }
+        if (rows > most) {
+            most = rows;
+        }
+    }
+    /* pass 1 tests at most every row of the list, pass 2 (a gap between regions) all of them again */
+    return most > (INT32_MAX - c->tree_depth) / 2 ? -1 : (int)(c->tree_depth + 2 * most);
+}
+
+/* ---- mode selection ---------------------------------------------------------------- */
+
+static int uqh_empc_switching_ok(const uqh_empc_switching *s)
+{
+    int32_t i;
+    if (s == NULL || s->n_cells < 1 || s->n_cells > UQH_EMPC_MAX_RATE_CELLS) {
+        return 0;
+    }
+    for (i = 0; i + 1 < s->n_cells; ++i) {
+        if (!uqh_empc_finite(s->edges[i]) || (i > 0 && !(s->edges[i] > s->edges[i - 1]))) {
+            return 0;
+        }
+    }
+    return 1;
+}
+
+/* Cell of v: the number of edges below it; a value on an edge goes to the side of zero
+ * (on an edge at 0: the cell above). */
+static int32_t uqh_empc_rate_cell(const uqh_empc_switching *s, uqh_empc_real v)
+{
+    int32_t i, k = 0;
+    for (i = 0; i + 1 < s->n_cells; ++i) {
+        const uqh_empc_real e = s->edges[i];
+        if (v > e || (v == e && e <= (uqh_empc_real)0)) {
+            ++k;
+        }
+    }
+    return k;
+}
+
+/* The cell of v, keeping the previous cell while v is within the band of it. */
+static int32_t uqh_empc_rate_cell_hyst(const uqh_empc_switching *s, uqh_empc_real v, int32_t previous,
+                                       uqh_empc_real band)
+{
+    const int32_t k = uqh_empc_rate_cell(s, v);
+    if (previous < 0 || previous == k || !(band > (uqh_empc_real)0)) {
+        return k;
+    }
+    if ((previous == 0 || s->edges[previous - 1] - band <= v) &&
+        (previous == s->n_cells - 1 || v <= s->edges[previous] + band)) {
+        return previous;
+    }
+    return k;
+}
+
+int uqh_empc_attitude_mode(const uqh_empc_switching *s, uqh_empc_real phi_dot, uqh_empc_real theta_dot,
+                           int previous)
+{
+    int32_t n, n_modes, prev_phi = -1, prev_theta = -1, i_phi, i_theta, j;
+    uqh_empc_real band;
+    if (!uqh_empc_switching_ok(s)) {
+        return UQH_EMPC_BAD;
+    }
+    if (!uqh_empc_finite(phi_dot) || !uqh_empc_finite(theta_dot)) {
+        return -UQH_EMPC_STATUS_NON_FINITE;
+    }
+    band = s->attitude_hysteresis;
+    if (!uqh_empc_finite(band) || !(band >= (uqh_empc_real)0)) {
+        return UQH_EMPC_BAD;
+    }
+    n = s->n_cells;
+    n_modes = n * n;
+    if (previous < 0 || previous > n_modes) {
+        return UQH_EMPC_BAD;
+    }
+    if (previous > 0) {
+        prev_phi = s->cells_of_mode[2 * (previous - 1)];
+        prev_theta = s->cells_of_mode[2 * (previous - 1) + 1];
+        if (prev_phi < 0 || prev_phi >= n || prev_theta < 0 || prev_theta >= n) {
+            return UQH_EMPC_BAD;
+        }
+    }
+    i_phi = uqh_empc_rate_cell_hyst(s, phi_dot, prev_phi, band);
+    i_theta = uqh_empc_rate_cell_hyst(s, theta_dot, prev_theta, band);
+    j = s->mode_of_cells[i_phi + n * i_theta];
+    if (j < 1 || j > n_modes) {
+        return UQH_EMPC_BAD;
+    }
+    return (int)j;
+}
+
+int uqh_empc_altitude_mode(const uqh_empc_switching *s, uqh_empc_real phi, uqh_empc_real theta, int previous)
+{
+    uqh_empc_real limit, band, tilt, a;
+    if (s == NULL) {
+        return UQH_EMPC_BAD;
+    }
+    if (!uqh_empc_finite(phi) || !uqh_empc_finite(theta)) {
+        return -UQH_EMPC_STATUS_NON_FINITE;
+    }
+    limit = s->tilt_limit;
+    band = s->altitude_hysteresis;
+    if (!uqh_empc_finite(limit) || !(limit > (uqh_empc_real)0) || !uqh_empc_finite(band) ||
+        !(band >= (uqh_empc_real)0) || previous < 0 || previous > 2) {
+        return UQH_EMPC_BAD;
+    }
+    tilt = uqh_empc_abs(phi);
+    a = uqh_empc_abs(theta);
+    if (a > tilt) {
+        tilt = a;
+    }
+    if (previous == 1) {
+        return tilt <= limit + band ? 1 : 2;
+    }
+    if (previous == 2 && band > (uqh_empc_real)0) {
+        return tilt < limit - band ? 1 : 2;
+    }
+    return tilt <= limit ? 1 : 2;
+}

@@ -1,0 +1,234 @@
+/*
+ * uqh_empc.h - embeddable C99 evaluator of the uqh-empc explicit MPC tables.
+ *
+ * Fixed, reviewed code: the tables come as data-only files written by
+ * `uqh-empc export-c` (static const arrays and one uqh_empc_controller descriptor per
+ * controller). The evaluator implements the point-location contract of
+ * docs/table-format.md ("Point location (the runtime contract)", schema 2) operation for
+ * operation, so the double build is bit-for-bit equal to a scalar reference loop.
+ *
+ * Needs only <stdint.h> and <stddef.h>: no malloc, no stdio, no recursion, no libm.
+ * Every call is bounded (the tree walk by the recorded depth, the list checks by the
+ * array lengths) and every index is checked against the array lengths of the
+ * descriptor, so a corrupted descriptor returns UQH_EMPC_STATUS_BAD_TABLE instead of
+ * reading out of bounds or looping. The functions keep no state: they are reentrant and
+ * thread-safe.
+ *
+ * Build options (define them identically for this file, the exported data files
+ * and every file including this header):
+ *   UQH_EMPC_USE_FLOAT       compute in float (default: double)
+ *   UQH_EMPC_STORAGE_FLOAT   the table arrays are float (default: double); must match
+ *                            the --precision given to `uqh-empc export-c` (the exported
+ *                            data header stops the build with #error otherwise)
+ *   UQH_EMPC_MAX_THETA       largest n_theta of a descriptor (default 16)
+ *   UQH_EMPC_MAX_OUTPUTS     largest n_u of a descriptor (default 4)
+ *   UQH_EMPC_MAX_RATE_CELLS  largest number of rate cells per axis of the attitude
+ *                            switching grid (default 8)
+ * Do not compile with -ffast-math (or -ffinite-math-only): the finiteness test and the
+ * operation order rely on IEEE semantics. Use -ffp-contract=off for results equal to
+ * the contract's reference bit for bit (no fused multiply-add).
+ */
+#ifndef UQH_EMPC_H
+#define UQH_EMPC_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+#define UQH_EMPC_VERSION_MAJOR 2
+#define UQH_EMPC_VERSION_MINOR 0
+/** Table-format schema the evaluator implements (docs/table-format.md). */
+#define UQH_EMPC_SCHEMA 2
+
+/* Status codes: the values of uqh_empc.runtime.Status (a test parses these lines).
+ * uqh_empc_evaluate returns the law index (>= 0) or the negated status. */
+#define UQH_EMPC_STATUS_OK 0          /* evaluated */
+#define UQH_EMPC_STATUS_CLIPPED 1     /* the caller clipped theta to the box (never returned here) */
+#define UQH_EMPC_STATUS_OUTSIDE_BOX 2 /* theta outside the box: nothing evaluated */
+#define UQH_EMPC_STATUS_NON_FINITE 3  /* a NaN or infinite input: nothing evaluated */
+#define UQH_EMPC_STATUS_BAD_TABLE 4   /* an invalid descriptor or argument: nothing evaluated */
+
+#ifndef UQH_EMPC_MAX_THETA
+#define UQH_EMPC_MAX_THETA 16
+#endif
+#ifndef UQH_EMPC_MAX_OUTPUTS
+#define UQH_EMPC_MAX_OUTPUTS 4
+#endif
+#ifndef UQH_EMPC_MAX_RATE_CELLS
+#define UQH_EMPC_MAX_RATE_CELLS 8
+#endif
+
+/** Compute precision. */
+#ifdef UQH_EMPC_USE_FLOAT
+typedef float uqh_empc_real;
+#else
+typedef double uqh_empc_real;
+#endif
+
+/** Storage precision of the table arrays (separate from the compute precision). */
+#ifdef UQH_EMPC_STORAGE_FLOAT
+typedef float uqh_empc_store;
+#define UQH_EMPC_STORAGE_IS_FLOAT 1
+#else
+typedef double uqh_empc_store;
+#define UQH_EMPC_STORAGE_IS_FLOAT 0
+#endif
+
+/* node_hp codes of the leaves (docs/table-format.md) */
+#define UQH_EMPC_LEAF (-1)      /* node_next is the region */
+#define UQH_EMPC_LIST_LEAF (-2) /* node_next is the list */
+
+/**
+ * One controller (one loop, one PWA mode): one binary search tree resolving a critical
+ * region (a leaf names the region; a list leaf names a short list of regions checked by
+ * their own half-spaces), the regions' per-output laws, all in normalised coordinates
+ * t = (theta - center) * inv_scale. Field meanings and index conventions are those of
+ * the arrays of the same names in docs/table-format.md, with every index array int32.
+ * Every array's length is recorded apart from the dimensions, so that one corrupted
+ * field cannot make the evaluator read past an array (both must agree). law_offsets is
+ * stored inline (entries 0..n_u are used), so a descriptor with n_u <=
+ * UQH_EMPC_MAX_OUTPUTS never reads outside itself. In a float build (UQH_EMPC_USE_FLOAT or
+ * UQH_EMPC_STORAGE_FLOAT) the box check uses at least 1 + 2^-20 as its limit, to absorb
+ * the float rounding of t.
+ */
+typedef struct uqh_empc_controller {
+    int32_t n_theta;       /* parameters, 1..UQH_EMPC_MAX_THETA */
+    int32_t n_u;           /* outputs (first-move components), 1..UQH_EMPC_MAX_OUTPUTS */
+    int32_t n_laws;        /* rows of laws (each n_theta + 1 values) */
+    int32_t n_tree_hp;     /* rows of tree_hp (each n_theta + 1 values) */
+    int32_t n_nodes;       /* tree nodes (root 0) */
+    int32_t tree_depth;    /* most split tests on a path */
+    int32_t n_lists;       /* list leaves */
+    int32_t n_hyperplanes; /* rows of hyperplanes (each n_theta + 1 values) */
+    int32_t n_regions;     /* critical regions */
+    /* array lengths in entries */
+    int32_t len_center;         /* center, inv_scale, theta_lo, theta_hi: n_theta */
+    int32_t len_laws;           /* laws: n_laws * (n_theta + 1) */
+    int32_t len_tree_hp;        /* tree_hp: n_tree_hp * (n_theta + 1) */
+    int32_t len_nodes;          /* node_hp, node_next: n_nodes */
+    int32_t len_list_offsets;   /* list_offsets: n_lists + 1 */
+    int32_t len_list_regions;   /* list_regions: list_offsets[n_lists] */
+    int32_t len_hyperplanes;    /* hyperplanes: n_hyperplanes * (n_theta + 1) */
+    int32_t len_region_offsets; /* region_offsets: n_regions + 1 */
+    int32_t len_region_rows;    /* region_rows: region_offsets[n_regions] */
+    int32_t len_region_law;     /* region_law: n_regions * n_u */
+    uqh_empc_real box_tol;      /* |t_i| > 1 + box_tol is outside the box (>= 0) */
+    uqh_empc_real list_tol;     /* a region holds t when every row has a . t - b <= list_tol (finite) */
+    const uqh_empc_store *center;    /* [n_theta] box centre */
+    const uqh_empc_store *inv_scale; /* [n_theta] 1 / half-width of the box */
+    const uqh_empc_store *theta_lo;  /* [n_theta] the box in original units (uqh_empc_clip); may be NULL */
+    const uqh_empc_store *theta_hi;  /* [n_theta] */
+    const uqh_empc_store *laws;      /* [n_laws][n_theta + 1]: scalar law l is laws[l] . [t; 1] */
+    const uqh_empc_store *tree_hp;   /* [n_tree_hp][n_theta + 1]: split [d, c], left when d . t <= c */
+    const int32_t *node_hp;          /* [n_nodes] split of an internal node, UQH_EMPC_LEAF, UQH_EMPC_LIST_LEAF */
+    const int32_t *node_next;        /* [n_nodes] left child (right = left + 1), a leaf's region, a list */
+    const int32_t *list_offsets;     /* [n_lists + 1] list g: list_regions[list_offsets[g] .. list_offsets[g+1]) */
+    const int32_t *list_regions;     /* [len_list_regions] the lists' regions, in check order */
+    const uqh_empc_store *hyperplanes;  /* [n_hyperplanes][n_theta + 1]: facet a . t <= b */
+    const int32_t *region_offsets;      /* [n_regions + 1] region r: region_rows[region_offsets[r] .. [r+1]) */
+    const int32_t *region_rows;         /* [len_region_rows] +(h+1): a_h . t <= b_h; -(h+1): the reverse */
+    const int32_t *region_law;          /* [n_regions][n_u] law of each output (local to the output) */
+    int32_t law_offsets[UQH_EMPC_MAX_OUTPUTS + 1]; /* output j: laws rows [o_j, o_j+1) */
+} uqh_empc_controller;
+
+/**
+ * Evaluate the first move of one controller at the parameter theta.
+ *
+ * @param c               the controller (from the exported data)
+ * @param theta           [c->n_theta] parameter in original units (ARCHITECTURE.md section 3)
+ * @param du0             [c->n_u] output: the first move; written only on success
+ * @param law_per_output  [c->n_u] output: the law of each output (local to its laws);
+ *                        may be NULL; written only on success
+ * @return the law index (>= 0; equal for two parameters exactly when every output uses
+ *         the same law) or the negated status: -UQH_EMPC_STATUS_NON_FINITE,
+ *         -UQH_EMPC_STATUS_OUTSIDE_BOX, -UQH_EMPC_STATUS_BAD_TABLE.
+ */
+int uqh_empc_evaluate(const uqh_empc_controller *c, const uqh_empc_real *theta, uqh_empc_real *du0,
+                      int32_t *law_per_output);
+
+/**
+ * The critical region of theta (the point location of uqh_empc_evaluate without the laws).
+ * @return the region (0..n_regions-1) or the negated status, as uqh_empc_evaluate.
+ */
+int uqh_empc_region(const uqh_empc_controller *c, const uqh_empc_real *theta);
+
+/**
+ * Clip a parameter to the controller's box (theta_lo <= theta <= theta_hi componentwise), as
+ * uqh_empc.runtime.Controller does before the evaluation (D-22): report
+ * UQH_EMPC_STATUS_CLIPPED for the tick when the return value is > 0.
+ *
+ * @param theta         [c->n_theta] parameter in original units
+ * @param out           [c->n_theta] output: the clipped parameter (may equal theta); written
+ *                      only on success
+ * @param clipped_mask  output, may be NULL: bit i set when component i (< 32) was clipped
+ * @return the number of clipped components (>= 0), -UQH_EMPC_STATUS_NON_FINITE (a NaN or
+ *         infinite component) or -UQH_EMPC_STATUS_BAD_TABLE (no box in the descriptor).
+ */
+int uqh_empc_clip(const uqh_empc_controller *c, const uqh_empc_real *theta, uqh_empc_real *out,
+                  uint32_t *clipped_mask);
+
+/**
+ * Check a descriptor once (for example at start-up): the checks of the evaluation
+ * (dimensions, lengths, offsets) and every entry of the index arrays: each node's split
+ * and children exist and the children follow their parent, each leaf's region and list
+ * exist, every list is nonempty and names existing regions, every region row names an
+ * existing hyperplane, every region's law of every output exists. A walk longer than the
+ * recorded depth is caught by the evaluation (BAD_TABLE).
+ * @return UQH_EMPC_STATUS_OK or UQH_EMPC_STATUS_BAD_TABLE. O(n_nodes + list entries + region rows).
+ */
+int uqh_empc_check(const uqh_empc_controller *c);
+
+/**
+ * A strict bound of the half-plane tests of one evaluation, computed from the descriptor:
+ * tree_depth plus twice the largest total row count of a list's regions (pass 1 tests at most
+ * every row of the list; pass 2, taken only in a numerical gap between regions, tests them all
+ * again). The exported UQH_EMPC_<LOOP>_<J>_WORST_CASE_TESTS is the tighter count of the tables
+ * (the largest leaf depth plus its list's rows: every evaluation that takes no pass 2).
+ * @return the bound, or -1 for an invalid descriptor (uqh_empc_check). O(list entries).
+ */
+int uqh_empc_worst_case_tests(const uqh_empc_controller *c);
+
+/**
+ * Mode selection of the switching MPC (the rules of uqh_empc.switching):
+ * attitude: the cells of the filtered rates (phi_dot, theta_dot) on the rate grid
+ * (a value exactly on an edge belongs to the cell on the side of zero; on an edge at
+ * 0, to the cell above), numbered by mode_of_cells; altitude: mode 1 iff
+ * |phi| <= tilt_limit and |theta| <= tilt_limit, else 2. Hysteresis (0 = off): the
+ * previous mode is kept while the value stays within the band of the previous cell.
+ */
+typedef struct uqh_empc_switching {
+    int32_t n_cells;                                 /* rate cells per axis, 1..UQH_EMPC_MAX_RATE_CELLS */
+    uqh_empc_real edges[UQH_EMPC_MAX_RATE_CELLS - 1]; /* n_cells - 1 strictly increasing inner edges (rad/s) */
+    /* mode j (1-based) of the cells (i_phi, i_theta): entry i_phi + n_cells * i_theta */
+    int16_t mode_of_cells[UQH_EMPC_MAX_RATE_CELLS * UQH_EMPC_MAX_RATE_CELLS];
+    /* cells of mode j: entries [2 (j - 1)] = i_phi, [2 (j - 1) + 1] = i_theta */
+    int16_t cells_of_mode[2 * UQH_EMPC_MAX_RATE_CELLS * UQH_EMPC_MAX_RATE_CELLS];
+    uqh_empc_real attitude_hysteresis; /* rad/s, >= 0 */
+    uqh_empc_real tilt_limit;          /* rad, > 0 */
+    uqh_empc_real altitude_hysteresis; /* rad, >= 0 */
+} uqh_empc_switching;
+
+/**
+ * Attitude mode from the filtered roll and pitch rates.
+ * @param previous  the mode of the previous tick (1..n_cells^2), or 0 for none
+ * @return the mode j >= 1, -UQH_EMPC_STATUS_NON_FINITE for a non-finite rate, or
+ *         -UQH_EMPC_STATUS_BAD_TABLE for invalid switching data or previous mode.
+ */
+int uqh_empc_attitude_mode(const uqh_empc_switching *s, uqh_empc_real phi_dot, uqh_empc_real theta_dot,
+                           int previous);
+
+/**
+ * Altitude mode (1 level, 2 tilted) from the estimated roll and pitch angles.
+ * @param previous  the mode of the previous tick (1 or 2), or 0 for none
+ * @return 1 or 2, -UQH_EMPC_STATUS_NON_FINITE, or -UQH_EMPC_STATUS_BAD_TABLE.
+ */
+int uqh_empc_altitude_mode(const uqh_empc_switching *s, uqh_empc_real phi, uqh_empc_real theta, int previous);
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif /* UQH_EMPC_H */

@@ -1,0 +1,301 @@
+"""Building the lookup tables of every controller of a configuration: :func:`build_table_set`.
+
+Per controller (a pure function of the configuration, run in any executor):
+condense -> exact mpQP solve -> sampled equivalence check against the online QP ->
+first-move reduction (unique scalar laws per input, shared hyperplanes) -> the region search
+tree (:func:`mpt.kdtree.build_region_tree`) -> the arrays of ``docs/table-format.md``.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from concurrent.futures import Executor
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+import mpt
+from mpt.kdtree import RegionTreeSettings, build_region_tree
+from mpt.reduce import reduce_partition
+from uqh_empc import __version__
+from uqh_empc.config import Config
+from uqh_empc.loops import loop_spec
+from uqh_empc.runtime import tableformat as fmt
+
+__all__ = ["BuildSettings", "ControllerBuild", "BuildError", "controllers_of", "build_controller", "build_table_set"]
+
+CHECK_ERROR_TOLERANCE = 1e-7
+"""Largest |z_table - z_qp| (first move, any component) the build's sampled check accepts."""
+
+
+class BuildError(RuntimeError):
+    """A controller could not be built correctly (incomplete solve, failed check, tree failure)."""
+
+
+@dataclass(frozen=True)
+class BuildSettings:
+    """Settings of a table build (recorded in the manifest).
+
+    Parameters
+    ----------
+    solver : mpt.SolverSettings
+    tree : mpt.kdtree.RegionTreeSettings
+    check_samples : int
+        Uniform samples of the sampled equivalence check of each controller (0: no check).
+    check_seed : int
+    box_tolerance : float
+        Slack of the runtime box check (normalised units).
+    list_tolerance : float
+        Slack of the runtime's list-leaf region checks (normalised units).
+    """
+
+    solver: mpt.SolverSettings = field(default_factory=mpt.SolverSettings)
+    tree: RegionTreeSettings = field(default_factory=RegionTreeSettings)
+    check_samples: int = 10_000
+    check_seed: int = 0
+    box_tolerance: float = fmt.BOX_TOLERANCE
+    list_tolerance: float = fmt.LIST_TOLERANCE
+
+    def record(self) -> dict[str, Any]:
+        return {
+            "solver": self.solver.record(),
+            "tree": self.tree.record(),
+            "check_samples": self.check_samples,
+            "check_seed": self.check_seed,
+        }
+
+
+@dataclass
+class ControllerBuild:
+    """The result of building one controller."""
+
+    loop: str
+    mode: int
+    arrays: dict[str, np.ndarray]
+    counts: dict[str, Any]
+    timings: dict[str, float]
+    check: dict[str, Any]
+    solver_stats: dict[str, Any]
+
+
+def controllers_of(config: Config) -> list[tuple[str, int]]:
+    """Every controller of a configuration, in table order: attitude 1..n, then altitude 1..n."""
+    return [("attitude", j) for j in range(1, config.attitude.n_modes + 1)] + [
+        ("altitude", j) for j in range(1, config.altitude.n_modes + 1)
+    ]
+
+
+def build_controller(
+    config: Config,
+    loop: str,
+    mode: int,
+    settings: BuildSettings | None = None,
+    progress: Callable[[str, int, int, float], None] | None = None,
+) -> ControllerBuild:
+    """Build one controller's tables.
+
+    Parameters
+    ----------
+    config : Config
+    loop : {"attitude", "altitude"}
+    mode : int
+    settings : BuildSettings, optional
+    progress : callable, optional
+        ``progress(loop, mode, regions_found, elapsed_s)`` during the solve.
+
+    Raises
+    ------
+    BuildError
+        If the solve does not complete, the sampled check fails, or a tree cannot be built.
+    """
+    from uqh_empc.mpc import condense, mpc_spec
+
+    settings = settings or BuildSettings()
+    t0 = time.perf_counter()
+    timings: dict[str, float] = {}
+    qp, layout = condense(config, loop, mode)
+    spec = mpc_spec(config, loop, mode)
+    solver = settings.solver
+    if progress is not None:
+        from dataclasses import replace
+
+        solver = replace(solver, progress=lambda r, e, q, t: progress(loop, mode, r, t))
+    partition = mpt.solve_mpqp(qp, solver)
+    timings["solve"] = time.perf_counter() - t0
+    if partition.status != mpt.SolveStatus.SOLVED:
+        raise BuildError(f"{loop}-{mode}: the mpQP solve ended with {partition.status.name} after {len(partition)} regions")
+    norm = partition.normalization
+    if norm.n_free != qp.n_theta:
+        raise BuildError(f"{loop}-{mode}: a parameter has a zero-width box; tables need every parameter free")
+    check: dict[str, Any] = {}
+    if settings.check_samples:
+        t1 = time.perf_counter()
+        report = mpt.check_partition(qp, partition, settings.check_samples, np.random.default_rng(settings.check_seed))
+        timings["check"] = time.perf_counter() - t1
+        check = report.as_dict()
+        if not report.passed(CHECK_ERROR_TOLERANCE, partition.tolerances.kkt):
+            raise BuildError(f"{loop}-{mode}: the sampled check against the online QP failed: {check}")
+    t2 = time.perf_counter()
+    n_u = layout.n_u
+    reduced = reduce_partition(partition, slice(0, n_u))
+    timings["reduce"] = time.perf_counter() - t2
+    t3 = time.perf_counter()
+    tree = build_region_tree(reduced, settings.tree)
+    timings["tree"] = time.perf_counter() - t3
+    arrays = _arrays(reduced, tree, spec, qp)
+    timings["total"] = time.perf_counter() - t0
+    st = tree.stats
+    counts = {
+        "regions": len(partition),
+        "laws": [int(x) for x in reduced.n_laws],
+        "joint_laws": reduced.counts["joint_laws"],
+        "hyperplanes": int(reduced.hyperplanes.shape[0]),
+        "tree_nodes": tree.n_nodes,
+        "tree_leaves": st["leaves"],
+        "list_leaves": st["list_leaves"],
+        "list_length_mean": round(st["list_length_mean"], 3),
+        "list_length_max": st["list_length_max"],
+        "tree_hyperplanes": st["hyperplanes"],
+        "depth_max": tree.depth,
+        "depth_mean": round(st["depth_mean"], 3),
+        "worst_case_tests": tree.worst_case_tests,
+    }
+    return ControllerBuild(loop, mode, arrays, counts, timings, check, partition.stats.as_dict())
+
+
+def _arrays(reduced, tree, spec, qp) -> dict[str, np.ndarray]:
+    n = reduced.n_theta
+    arrays = {
+        "center": reduced.center,
+        "inv_scale": 1.0 / reduced.scale,
+        "theta_lo": qp.theta_lo,
+        "theta_hi": qp.theta_hi,
+        "laws": np.concatenate(reduced.laws).reshape(-1, n + 1),
+        "law_offsets": np.concatenate([[0], np.cumsum([t.shape[0] for t in reduced.laws])]),
+        "tree_hp": tree.hyperplanes.reshape(-1, n + 1),
+        "node_hp": tree.node_hp,
+        "node_next": tree.node_next,
+        "tree_depth": np.array([tree.depth]),
+        "list_offsets": tree.list_offsets,
+        "list_regions": tree.list_regions,
+        "hyperplanes": reduced.hyperplanes,
+        "region_offsets": reduced.region_offsets,
+        "region_rows": reduced.region_rows,
+        "region_law": reduced.region_law,
+        "A_d": spec.A_d,
+        "B_d": spec.B_d,
+        "B_dist": spec.B_dist,
+        "u_ss_map": spec.u_ss_map,
+        "u_min": spec.u_min,
+        "u_max": spec.u_max,
+    }
+    return {name: np.ascontiguousarray(arrays[name], dtype=np.dtype(dtype)) for name, (dtype, _) in fmt.ARRAYS.items()}
+
+
+def _manifest(config: Config, settings: BuildSettings, builds: list[ControllerBuild]) -> dict[str, Any]:
+    controllers = []
+    for b in builds:
+        spec = loop_spec(b.loop)
+        controllers.append({
+            "loop": b.loop,
+            "mode": b.mode,
+            "file": fmt.data_file_name(b.loop, b.mode),
+            "n_theta": spec.n_theta,
+            "n_u": spec.n_u,
+            "parameter_names": list(spec.parameter_names),
+            "input_names": list(spec.input_names),
+            "counts": b.counts,
+            "solve_status": "SOLVED",
+            "check": {k: b.check[k] for k in ("n_samples", "holes", "overlaps", "max_error", "max_kkt")} if b.check else {},
+        })  # fmt: skip
+    att, alt = config.attitude, config.altitude
+    return {
+        "schema": fmt.SCHEMA,
+        "package_version": __version__,
+        "config": config.to_dict(),
+        "build": settings.record(),
+        "runtime": {"box_tolerance": settings.box_tolerance, "list_tolerance": settings.list_tolerance},
+        "switching": {
+            "attitude": config.to_dict()["attitude"].get("grid"),
+            "altitude_tilt_limit": alt.tilt_limit,
+            "hysteresis": {"attitude": att.hysteresis, "altitude": alt.hysteresis},
+        },
+        "controllers": controllers,
+    }
+
+
+def build_table_set(
+    config: Config,
+    out,
+    settings: BuildSettings | None = None,
+    executor: Executor | None = None,
+    on_progress: Callable[[str, int, int, float], None] | None = None,
+    on_done: Callable[[ControllerBuild], None] | None = None,
+) -> tuple[Any, list[ControllerBuild]]:
+    """Build every controller of ``config`` and write the table set to ``out`` (atomically).
+
+    Parameters
+    ----------
+    config : Config
+    out : path
+    settings : BuildSettings, optional
+    executor : concurrent.futures.Executor, optional
+        Runs the controllers in parallel (largest first); None builds them one after the other.
+    on_progress : callable, optional
+        ``on_progress(loop, mode, regions, elapsed)`` (in-process builds only).
+    on_done : callable, optional
+        Called with each finished :class:`ControllerBuild`.
+
+    Returns
+    -------
+    (Path, list of ControllerBuild)
+    """
+    from uqh_empc.tables import npz_bytes, write_table_set
+
+    settings = settings or BuildSettings()
+    order = controllers_of(config)
+    # largest first: the rate-cell corners, then the edges, then the rest
+    schedule = sorted(order, key=lambda c: (-_weight(config, *c), order.index(c)))
+    t0 = time.perf_counter()
+    results: dict[tuple[str, int], ControllerBuild] = {}
+    if executor is None:
+        for loop, mode in schedule:
+            b = build_controller(config, loop, mode, settings, on_progress)
+            results[(loop, mode)] = b
+            if on_done:
+                on_done(b)
+    else:
+        futures = {executor.submit(build_controller, config, loop, mode, settings): (loop, mode) for loop, mode in schedule}
+        from concurrent.futures import as_completed
+
+        try:
+            for future in as_completed(futures):
+                b = future.result()
+                results[futures[future]] = b
+                if on_done:
+                    on_done(b)
+        except BaseException:
+            for f in futures:
+                f.cancel()
+            raise
+    builds = [results[c] for c in order]
+    manifest = _manifest(config, settings, builds)
+    log = {
+        "total_seconds": time.perf_counter() - t0,
+        "controllers": {f"{b.loop}-{b.mode}": {"timings": b.timings, "solver": b.solver_stats} for b in builds},
+    }
+    files = [(fmt.data_file_name(b.loop, b.mode), npz_bytes(b.arrays)) for b in builds]
+    path = write_table_set(out, manifest, files, log)
+    return path, builds
+
+
+def _weight(config: Config, loop: str, mode: int) -> float:
+    if loop == "altitude":
+        return 0.0
+    if mode >= 6:
+        return 3.0
+    if mode >= 2:
+        return 2.0
+    return 1.0

@@ -1,0 +1,65 @@
+"""Shared pieces of the command implementations: exit codes, user errors, output helpers."""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import os
+import sys
+from collections.abc import Iterator
+
+EXIT_OK = 0
+EXIT_FAILED = 1
+EXIT_USAGE = 2
+
+DEFAULT_TABLES = "tables/seed"
+"""Default table-set directory (ARCHITECTURE.md section 4)."""
+
+
+class UserError(Exception):
+    """An error caused by the user's input: reported as one line, exit status 2."""
+
+
+class Parser(argparse.ArgumentParser):
+    """An argument parser whose usage errors are one line (exit status 2)."""
+
+    def error(self, message: str):  # noqa: D401 - argparse API
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {message}\n")
+
+
+def flush_c_stdio() -> None:
+    """``fflush(NULL)``: push out what C code buffered in its ``stdout`` (no-op where libc is not reachable)."""
+    try:
+        import ctypes
+
+        ctypes.CDLL(None).fflush(None)
+    except (OSError, AttributeError, TypeError):
+        pass
+
+
+@contextlib.contextmanager
+def quiet_stdout() -> Iterator[None]:
+    """Silence stdout around the solves: OSQP prints "Polishing not needed" even with verbose off.
+
+    OSQP writes through Python's ``sys.stdout`` (``PySys_WriteStdout``), which is redirected to
+    /dev/null; the file descriptor 1 is redirected too, for anything C code prints with ``printf``.
+    """
+    sys.stdout.flush()
+    flush_c_stdio()
+    with open(os.devnull, "w", encoding="utf-8") as sink, contextlib.redirect_stdout(sink):
+        try:
+            saved = os.dup(1)
+        except OSError:  # no real fd 1 (e.g. an embedded interpreter)
+            yield
+            return
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        try:
+            os.dup2(devnull, 1)
+            yield
+        finally:
+            flush_c_stdio()  # what C code buffered goes to /dev/null, not to the restored stdout
+            os.dup2(saved, 1)
+            os.close(saved)
+            os.close(devnull)
+
+

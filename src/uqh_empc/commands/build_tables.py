@@ -1,0 +1,158 @@
+"""``uqh-empc build-tables``: the lookup tables of every controller of a configuration."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from concurrent.futures import Executor, ProcessPoolExecutor
+from pathlib import Path
+
+from uqh_empc.commands._common import DEFAULT_TABLES, EXIT_FAILED, EXIT_OK, UserError, quiet_stdout
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--config", metavar="FILE", help="TOML configuration (default: the embedded seed configuration)")
+    parser.add_argument("--out", default=DEFAULT_TABLES, metavar="DIR", help=f"output directory (default {DEFAULT_TABLES})")
+    parser.add_argument("--jobs", metavar="N", help="parallel controller builds (default: the number of CPUs)")
+    parser.add_argument(
+        "--executor", default="local", metavar="KIND", help="local (a process pool, default) or dask://HOST:PORT"
+    )
+    parser.add_argument("--force", action="store_true", help="replace an output directory that holds other content")
+    parser.add_argument(
+        "--check-samples", default="10000", metavar="N",
+        help="samples of each controller's equivalence check against the online QP (default 10000; 0: none)",
+    )  # fmt: skip
+
+
+def _positive_int(flag: str, text: str, minimum: int) -> int:
+    try:
+        value = int(text)
+    except (TypeError, ValueError):
+        raise UserError(f"{flag} must be an integer >= {minimum}; got {text!r}") from None
+    if value < minimum:
+        raise UserError(f"{flag} must be an integer >= {minimum}; got {text!r}")
+    return value
+
+
+def _load_config(path: str | None):
+    from uqh_empc.config import ConfigError, load_config, seed_config
+
+    if path is None:
+        return seed_config()
+    try:
+        return load_config(path)
+    except ConfigError as exc:
+        raise UserError(str(exc)) from None
+    except OSError as exc:
+        raise UserError(f"{path}: {exc.strerror or exc}") from None
+
+
+def _executor(kind: str, jobs: int) -> tuple[Executor | None, object | None]:
+    """The executor to build in, and an object to close afterwards."""
+    if kind == "local":
+        if jobs <= 1:
+            return None, None
+        pool = ProcessPoolExecutor(max_workers=jobs)
+        return pool, pool
+    if kind.startswith("dask://"):
+        address = kind[len("dask://") :]
+        if ":" not in address:
+            raise UserError(f"--executor must be dask://HOST:PORT; got {kind!r}")
+        try:
+            from distributed import Client
+        except ImportError:
+            raise UserError('--executor dask:// needs the distributed package: python -m pip install "uqh-empc[dask]"') from None
+        try:
+            client = Client(f"tcp://{address}", timeout=10)
+        except (OSError, TimeoutError) as exc:
+            raise UserError(f"cannot reach the Dask scheduler at {address}: {exc}") from None
+        return client.get_executor(), client
+    raise UserError(f"--executor must be 'local' or dask://HOST:PORT; got {kind!r}")
+
+
+class _Progress:
+    """Terminal progress (one bar per controller) or one summary line per controller."""
+
+    def __init__(self, names: list[str]) -> None:
+        self.tty = sys.stderr.isatty()
+        self.t0 = time.perf_counter()
+        self.bars = {}
+        if self.tty:
+            from tqdm import tqdm
+
+            width = max(len(n) for n in names)
+            for i, name in enumerate(names):
+                self.bars[name] = tqdm(total=None, desc=name.ljust(width), position=i, unit=" regions",
+                                       file=sys.stderr, leave=True, dynamic_ncols=True)  # fmt: skip
+
+    def update(self, loop: str, mode: int, regions: int, elapsed: float) -> None:
+        bar = self.bars.get(f"{loop}-{mode}")
+        if bar is not None:
+            bar.n = regions
+            bar.refresh()
+
+    def done(self, build) -> None:
+        name = f"{build.loop}-{build.mode}"
+        c = build.counts
+        line = (f"{name}: {c['regions']} regions, laws {'/'.join(map(str, c['laws']))}, "
+                f"tree {c['tree_nodes']} nodes depth {c['depth_max']} lists <= {c['list_length_max']}, "
+                f"{build.timings['total']:.1f} s")  # fmt: skip
+        bar = self.bars.get(name)
+        if bar is not None:
+            bar.n = c["regions"]
+            bar.set_postfix_str(f"done in {build.timings['total']:.1f} s")
+            bar.refresh()
+        else:
+            print(line, file=sys.stderr, flush=True)
+
+    def close(self) -> None:
+        for bar in self.bars.values():
+            bar.close()
+
+
+def run(args: argparse.Namespace) -> int:
+    from uqh_empc.build import BuildError, BuildSettings, build_table_set, controllers_of
+    from uqh_empc.commands.info import print_summary
+    from uqh_empc.runtime.tables import load_tables
+    from uqh_empc.tables import OutputDirectoryError, check_output_directory
+
+    config = _load_config(args.config)
+    jobs = _positive_int("--jobs", args.jobs, 1) if args.jobs is not None else (os.cpu_count() or 1)
+    check_samples = _positive_int("--check-samples", args.check_samples, 0)
+    out = Path(args.out)
+    try:
+        check_output_directory(out, config.to_dict(), args.force)
+    except OutputDirectoryError as exc:
+        raise UserError(str(exc)) from None
+    settings = BuildSettings(check_samples=check_samples)
+    names = [f"{loop}-{mode}" for loop, mode in controllers_of(config)]
+    executor, closer = _executor(args.executor, jobs)
+    progress = _Progress(names)
+    try:
+        with quiet_stdout():
+            path, builds = build_table_set(
+                config, out, settings, executor=executor,
+                on_progress=progress.update if executor is None else None, on_done=progress.done,
+            )  # fmt: skip
+    except BuildError as exc:
+        progress.close()
+        print(f"uqh-empc build-tables: build failed: {exc}", file=sys.stderr)
+        return EXIT_FAILED
+    except Exception as exc:
+        from concurrent.futures.process import BrokenProcessPool
+
+        progress.close()
+        if isinstance(exc, BrokenProcessPool):
+            print("uqh-empc build-tables: a build worker died; no table set was written", file=sys.stderr)
+            return EXIT_FAILED
+        raise
+    finally:
+        if closer is not None:
+            closer.shutdown() if hasattr(closer, "shutdown") else closer.close()
+    progress.close()
+    total = time.perf_counter() - progress.t0
+    print_summary(load_tables(path), sys.stdout)
+    print(f"wrote {path} in {total:.1f} s", file=sys.stderr)
+    return EXIT_OK

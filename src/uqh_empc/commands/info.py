@@ -1,0 +1,87 @@
+"""``uqh-empc info``: regions, laws, tree depth, bytes and build time of each controller of a table set."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import TextIO
+
+from uqh_empc.commands._common import DEFAULT_TABLES, EXIT_OK, UserError
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--tables", default=DEFAULT_TABLES, metavar="DIR", help=f"table set (default {DEFAULT_TABLES})")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def rows(table_set) -> list[dict]:
+    """One summary dict per controller (the columns of the info table)."""
+    from uqh_empc.runtime.tables import embedded_bytes
+
+    log = {}
+    log_file = Path(table_set.path) / "build-log.json"
+    if log_file.exists():
+        try:
+            log = json.loads(log_file.read_text(encoding="utf-8")).get("controllers", {})
+        except (OSError, ValueError):
+            log = {}
+    out = []
+    for entry in table_set.manifest["controllers"]:
+        name = f"{entry['loop']}-{entry['mode']}"
+        table = table_set.controller(entry["loop"], entry["mode"])
+        c = entry["counts"]
+        out.append({
+            "controller": name,
+            "regions": c["regions"],
+            "laws": c["laws"],
+            "joint_laws": c["joint_laws"],
+            "tree_nodes": c["tree_nodes"],
+            "depth_max": c["depth_max"],
+            "list_length_max": c["list_length_max"],
+            "worst_case_tests": c["worst_case_tests"],
+            "file_bytes": entry["bytes"],
+            "embedded_bytes_double": embedded_bytes(table, "double"),
+            "embedded_bytes_float": embedded_bytes(table, "float"),
+            "build_seconds": log.get(name, {}).get("timings", {}).get("total"),
+        })  # fmt: skip
+    return out
+
+
+def print_summary(table_set, stream: TextIO) -> None:
+    """The human table of :func:`rows`, with a total line."""
+    data = rows(table_set)
+    header = (f"{'controller':12s} {'regions':>8s} {'laws':>14s} {'nodes':>8s} {'depth':>5s} {'list':>4s} "
+              f"{'tests':>6s} {'C double':>10s} {'C float':>9s} {'build s':>8s}")  # fmt: skip
+    print(header, file=stream)
+    for r in data:
+        build = "-" if r["build_seconds"] is None else f"{r['build_seconds']:.1f}"
+        print(
+            f"{r['controller']:12s} {r['regions']:8d} {'/'.join(map(str, r['laws'])):>14s} "
+            f"{r['tree_nodes']:8d} {r['depth_max']:5d} {r['list_length_max']:4d} {r['worst_case_tests']:6d} "
+            f"{r['embedded_bytes_double']:10d} {r['embedded_bytes_float']:9d} {build:>8s}",
+            file=stream,
+        )
+    total_build = sum(r["build_seconds"] or 0.0 for r in data)
+    print(
+        f"{'total':12s} {sum(r['regions'] for r in data):8d} {'':>14s} {sum(r['tree_nodes'] for r in data):8d} {'':>18s} "
+        f"{sum(r['embedded_bytes_double'] for r in data):10d} {sum(r['embedded_bytes_float'] for r in data):9d} "
+        f"{total_build:8.1f}",
+        file=stream,
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    from uqh_empc.runtime.tables import TableError, load_tables
+
+    try:
+        table_set = load_tables(args.tables)
+    except TableError as exc:
+        raise UserError(str(exc)) from None
+    if args.json:
+        print(json.dumps({"tables": str(args.tables), "sha256": table_set.sha256, "controllers": rows(table_set)}))
+    else:
+        print(f"table set {args.tables} (sha256 {table_set.sha256[:16]}...)")
+        print_summary(table_set, sys.stdout)
+    return EXIT_OK

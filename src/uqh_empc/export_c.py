@@ -1,0 +1,538 @@
+"""Write a table set as C99 data files for the embeddable runtime (``runtime/uqh_empc.h``).
+
+Per controller a data-only ``uqh_empc_<loop>_<j>.c`` (static const arrays and one
+``uqh_empc_controller`` descriptor: the region search tree, its lists, the critical regions'
+half-spaces and laws of table-format schema 2) and its ``.h`` (the descriptor's declaration and
+macros); for the set ``uqh_empc_tables.h`` / ``.c`` (every descriptor by mode, the switching data, the
+set's sha256) and ``uqh_empc_golden.h`` (golden vectors: sampled parameters with the numpy
+evaluator's first move and law index, and mode-selection cases, replayed by
+``runtime/example/main.c``).
+
+Every number is a C99 hexadecimal floating literal, so the C compiler reads back exactly the
+double of the table (double storage) or the table's value rounded once to float32 (float
+storage). Numpy-only; see ``docs/embedding-c.md``.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from uqh_empc.runtime import tableformat as fmt
+from uqh_empc.runtime.native import descriptor_dims
+from uqh_empc.runtime.tables import ControllerTable, TableSet, embedded_bytes
+from uqh_empc.switching import altitude_mode, attitude_mode
+
+__all__ = ["PRECISIONS", "ExportError", "ExportReport", "ControllerExport", "c_float", "export_c", "c_name",
+           "DESCRIPTOR_ARRAYS", "worst_case_tests", "law_scale"]  # fmt: skip
+
+PRECISIONS = ("double", "float")
+
+MAX_THETA = 16
+"""Default ``UQH_EMPC_MAX_THETA`` of ``uqh_empc.h``."""
+MAX_OUTPUTS = 4
+"""Default ``UQH_EMPC_MAX_OUTPUTS``."""
+MAX_RATE_CELLS = 8
+"""Default ``UQH_EMPC_MAX_RATE_CELLS``."""
+
+GOLDEN_PER_CONTROLLER = 48
+"""In-box golden vectors per controller (plus one outside the box)."""
+GOLDEN_MARGIN = 1e-4
+"""Smallest margin (normalised units) of a golden vector's decisions (the splits on its tree path
+and the region checks of its list), so that its law is the same in float compute and storage."""
+GOLDEN_SEED = 20240611
+
+DESCRIPTOR_ARRAYS = (
+    ("center", True), ("inv_scale", True), ("theta_lo", True), ("theta_hi", True), ("laws", True), ("tree_hp", True),
+    ("node_hp", False), ("node_next", False), ("list_offsets", False), ("list_regions", False), ("hyperplanes", True),
+    ("region_offsets", False), ("region_rows", False), ("region_law", False),
+)  # fmt: skip
+"""The arrays of ``uqh_empc_controller`` in its field order, and whether each is a float array
+(written in the storage precision; the others are int32)."""
+
+_INT32_MAX = 2**31 - 1
+_OWN_FILE = re.compile(r"^uqh_empc_(attitude|altitude)_\d+\.[ch]$")
+
+
+class ExportError(ValueError):
+    """A table set that cannot be exported (the message names the controller and the limit)."""
+
+
+@dataclass(frozen=True)
+class ControllerExport:
+    """What was exported for one controller."""
+
+    loop: str
+    mode: int
+    symbol: str
+    n_theta: int
+    n_u: int
+    n_nodes: int
+    n_regions: int
+    worst_case_tests: int
+    bytes_double: int
+    bytes_float: int
+
+
+@dataclass(frozen=True)
+class ExportReport:
+    """The result of :func:`export_c`."""
+
+    out: Path
+    precision: str
+    sha256: str
+    files: tuple[Path, ...]
+    controllers: tuple[ControllerExport, ...] = field(default_factory=tuple)
+
+    @property
+    def bytes_double(self) -> int:
+        return sum(c.bytes_double for c in self.controllers)
+
+    @property
+    def bytes_float(self) -> int:
+        return sum(c.bytes_float for c in self.controllers)
+
+
+def c_name(loop: str, mode: int) -> str:
+    """C identifier of a controller's descriptor: ``uqh_empc_attitude_3``."""
+    return f"uqh_empc_{loop}_{int(mode)}"
+
+
+def c_float(value: float, precision: str = "double") -> str:
+    """Exact C99 hexadecimal literal of ``value`` (rounded once to float32 for ``"float"``).
+
+    Raises
+    ------
+    ExportError
+        If the value is not finite (or overflows float32).
+    """
+    x = float(value)
+    if precision == "float":
+        with np.errstate(over="ignore"):
+            x = float(np.float32(x))
+    if not math.isfinite(x):
+        raise ExportError(f"the value {value!r} is not finite in {precision}")
+    text = x.hex()  # e.g. '-0x1.999999999999ap-4', exact
+    if precision == "float":
+        mantissa, exponent = text.split("p")
+        if "." in mantissa:
+            mantissa = mantissa.rstrip("0").rstrip(".")
+        text = f"{mantissa}p{exponent}f"
+    return text
+
+
+def _real(value: float) -> str:
+    """A ``uqh_empc_real`` constant: the exact double literal, cast to the compute precision."""
+    return f"(uqh_empc_real){c_float(value, 'double')}"
+
+
+def _check_literal(text: str, value: float, precision: str) -> None:
+    expected = float(np.float32(value)) if precision == "float" else float(value)
+    if float.fromhex(text.rstrip("f")) != expected:  # pragma: no cover - guards c_float
+        raise ExportError(f"literal {text} does not read back as {expected!r}")
+
+
+def _floats(values: np.ndarray, precision: str, per_line: int) -> str:
+    flat = np.asarray(values, dtype=np.float64).ravel()
+    if flat.size == 0:
+        return "    0"
+    items = [c_float(v, precision) for v in flat]
+    for text, v in zip(items, flat):
+        _check_literal(text, v, precision)
+    lines = [", ".join(items[i : i + per_line]) for i in range(0, len(items), per_line)]
+    return "    " + ",\n    ".join(lines)
+
+
+def _ints(values: np.ndarray, per_line: int = 16) -> str:
+    flat = np.asarray(values, dtype=np.int64).ravel()
+    if flat.size == 0:
+        return "    0"
+    items = [str(int(v)) for v in flat]
+    lines = [", ".join(items[i : i + per_line]) for i in range(0, len(items), per_line)]
+    return "    " + ",\n    ".join(lines)
+
+
+def _int32(table: ControllerTable, name: str) -> np.ndarray:
+    a = table.arrays[name]
+    if a.size and (a.min() < -_INT32_MAX - 1 or a.max() > _INT32_MAX):
+        raise ExportError(f"{table.loop}-{table.mode}: {name} does not fit int32")
+    return a.astype(np.int64)
+
+
+def worst_case_tests(table: ControllerTable) -> int:
+    """Largest number of half-plane tests of one evaluation, computed from the arrays.
+
+    Over the leaves: the leaf's depth plus, for a list leaf, the rows of every region of its
+    list (the manifest's ``counts["worst_case_tests"]``; a pass 2, in a numerical gap between
+    regions, tests the list's rows once more).
+
+    Parameters
+    ----------
+    table : ControllerTable
+
+    Returns
+    -------
+    int
+    """
+    a = table.arrays
+    hp, nxt = a["node_hp"].astype(np.int64), a["node_next"].astype(np.int64)
+    depth = np.zeros(hp.size, dtype=np.int64)
+    for k in np.flatnonzero(hp >= 0):  # children follow their parents: one forward pass
+        depth[nxt[k]] = depth[nxt[k] + 1] = depth[k] + 1
+    rows = np.diff(a["region_offsets"])[a["list_regions"]]
+    list_rows = np.add.reduceat(rows, a["list_offsets"][:-1]) if rows.size else np.zeros(0, dtype=np.int64)
+    is_list = hp == fmt.LIST_LEAF
+    depth[is_list] += list_rows[nxt[is_list]]
+    return int(depth[hp < 0].max())
+
+
+def law_scale(table: ControllerTable) -> np.ndarray:
+    """Per output: the largest L1 norm of its laws' rows (a bound of ``|du0_j|`` over the box).
+
+    Parameters
+    ----------
+    table : ControllerTable
+
+    Returns
+    -------
+    (n_u,) ndarray
+    """
+    a = table.arrays
+    off = a["law_offsets"]
+    return np.array([np.abs(a["laws"][off[j] : off[j + 1]]).sum(axis=1).max() for j in range(table.n_u)])
+
+
+def _storage_guard(symbol: str, precision: str) -> str:
+    if precision == "float":
+        return (
+            "#if !UQH_EMPC_STORAGE_IS_FLOAT\n"
+            f'#error "{symbol} was exported with --precision float: compile with -DUQH_EMPC_STORAGE_FLOAT"\n'
+            "#endif\n"
+        )
+    return (
+        "#if UQH_EMPC_STORAGE_IS_FLOAT\n"
+        f'#error "{symbol} was exported with --precision double: compile without -DUQH_EMPC_STORAGE_FLOAT"\n'
+        "#endif\n"
+    )
+
+
+def _banner(what: str, table_set: TableSet, precision: str) -> str:
+    return (
+        f"/* {what}\n"
+        f" * Generated by `uqh-empc export-c --precision {precision}` from the table set\n"
+        f" * sha256 {table_set.sha256} (package {table_set.manifest.get('package_version', '?')}).\n"
+        " * Data only: do not edit; regenerate from the tables. */\n"
+    )
+
+
+def _controller_files(table_set: TableSet, table: ControllerTable, precision: str) -> tuple[str, str, ControllerExport]:
+    a = table.arrays
+    loop, mode = table.loop, table.mode
+    sym = c_name(loop, mode)
+    macro = sym.upper()
+    n, u = table.n_theta, table.n_u
+    w = n + 1
+    for name in ("laws", "tree_hp", "hyperplanes", "list_regions", "region_rows", "region_law"):
+        if a[name].size > _INT32_MAX:
+            raise ExportError(f"{loop}-{mode}: {name} has too many entries for int32 indices")
+    counts = np.diff(a["law_offsets"])
+    if int(np.prod(counts.astype(object))) > _INT32_MAX:
+        raise ExportError(f"{loop}-{mode}: the law index (product of the law counts) does not fit int32")
+    dims = descriptor_dims(table)
+    worst = worst_case_tests(table)
+    # the evaluator's arrays (embedded_bytes) plus the box theta_lo, theta_hi (for uqh_empc_clip)
+    bytes_d = embedded_bytes(table, "double") + 2 * n * 8
+    bytes_f = embedded_bytes(table, "float") + 2 * n * 4
+
+    header = _banner(f"{sym}.h - the {loop} controller of mode {mode}.", table_set, precision)
+    header += f"#ifndef {macro}_H\n#define {macro}_H\n\n#include \"uqh_empc.h\"\n\n"
+    header += _storage_guard(sym, precision)
+    header += (
+        f"#if UQH_EMPC_SCHEMA != {fmt.SCHEMA}\n#error \"{sym} is table-format schema {fmt.SCHEMA}: use the runtime of that schema\"\n#endif\n"
+        f"#if UQH_EMPC_MAX_THETA < {n}\n#error \"{sym} needs UQH_EMPC_MAX_THETA >= {n}\"\n#endif\n"
+        f"#if UQH_EMPC_MAX_OUTPUTS < {u}\n#error \"{sym} needs UQH_EMPC_MAX_OUTPUTS >= {u}\"\n#endif\n\n"
+        "#ifdef __cplusplus\nextern \"C\" {\n#endif\n\n"
+        f"#define {macro}_N_THETA {n}\n"
+        f"#define {macro}_N_U {u}\n"
+        f"#define {macro}_N_NODES {dims['n_nodes']}\n"
+        f"#define {macro}_N_REGIONS {dims['n_regions']}\n"
+        "/* worst-case number of half-plane tests of one evaluation (the largest leaf depth plus,\n"
+        " * for a list leaf, the rows of its list's regions; a pass 2, in a numerical gap between\n"
+        " * regions, tests the list's rows once more: uqh_empc_worst_case_tests) */\n"
+        f"#define {macro}_WORST_CASE_TESTS {worst}\n"
+        f"#define {macro}_BYTES_DOUBLE {bytes_d}\n"
+        f"#define {macro}_BYTES_FLOAT {bytes_f}\n\n"
+        f"extern const uqh_empc_controller {sym};\n\n"
+        "#ifdef __cplusplus\n}\n#endif\n\n"
+        f"#endif /* {macro}_H */\n"
+    )
+
+    body = _banner(f"{sym}.c - the {loop} controller of mode {mode}.", table_set, precision)
+    body += f'#include "{sym}.h"\n\n'
+    for name, is_float in DESCRIPTOR_ARRAYS:
+        values = a[name]
+        if is_float:
+            ctype, text = "uqh_empc_store", _floats(values, precision, w if values.ndim == 2 else 4)
+        else:
+            ctype, text = "int32_t", _ints(_int32(table, name))
+        body += f"static const {ctype} {sym}_{name}[{max(values.size, 1)}] = {{\n{text}\n}};\n\n"
+    law_offsets = ", ".join(str(int(v)) for v in _int32(table, "law_offsets"))
+    body += (
+        f"const uqh_empc_controller {sym} = {{\n"
+        + "".join(f"    {int(v)}, /* {k} */\n" for k, v in dims.items())
+        + f"    {_real(table.box_tolerance)}, /* box_tol {table.box_tolerance!r} */\n"
+        f"    {_real(table.list_tolerance)}, /* list_tol {table.list_tolerance!r} */\n"
+        + "".join(f"    {sym}_{name},\n" for name, _ in DESCRIPTOR_ARRAYS)
+        + f"    {{{law_offsets}}} /* law_offsets */\n"
+        "};\n"
+    )
+    info = ControllerExport(loop, mode, sym, n, u, dims["n_nodes"], dims["n_regions"], worst, bytes_d, bytes_f)
+    return header, body, info
+
+
+def _switching(table_set: TableSet) -> tuple[str, dict]:
+    cfg = table_set.config
+    grid = cfg.attitude.grid
+    n = grid.n_cells
+    # only the entries in use: the arrays of uqh_empc_switching are sized by UQH_EMPC_MAX_RATE_CELLS,
+    # which may be set to anything >= n (the rest is zero)
+    mode_of_cells = [0] * (n * n)
+    cells_of_mode = [0] * (2 * n * n)
+    for j, (i_phi, i_theta) in enumerate(grid.numbering, start=1):
+        mode_of_cells[i_phi + n * i_theta] = j
+        cells_of_mode[2 * (j - 1)], cells_of_mode[2 * (j - 1) + 1] = i_phi, i_theta
+    edges = list(grid.edges) or [0.0]
+    text = (
+        "const uqh_empc_switching uqh_empc_switching_data = {\n"
+        f"    {n}, /* n_cells */\n"
+        f"    {{{', '.join(_real(e) for e in edges)}}}, /* edges {list(grid.edges)} */\n"
+        f"    {{{', '.join(map(str, mode_of_cells))}}}, /* mode_of_cells */\n"
+        f"    {{{', '.join(map(str, cells_of_mode))}}}, /* cells_of_mode */\n"
+        f"    {_real(cfg.attitude.hysteresis)}, /* attitude_hysteresis {cfg.attitude.hysteresis!r} */\n"
+        f"    {_real(cfg.altitude.tilt_limit)}, /* tilt_limit {cfg.altitude.tilt_limit!r} */\n"
+        f"    {_real(cfg.altitude.hysteresis)} /* altitude_hysteresis {cfg.altitude.hysteresis!r} */\n"
+        "};\n"
+    )
+    return text, {"n_cells": n, "n_modes": grid.n_modes}
+
+
+def _set_files(table_set: TableSet, infos: list[ControllerExport], precision: str) -> tuple[str, str]:
+    cfg = table_set.config
+    n_att, n_alt = cfg.attitude.n_modes, cfg.altitude.n_modes
+    present = {(i.loop, i.mode) for i in infos}
+    header = _banner("uqh_empc_tables.h - every controller of the table set and the switching data.", table_set, precision)
+    header += "#ifndef UQH_EMPC_TABLES_H\n#define UQH_EMPC_TABLES_H\n\n#include \"uqh_empc.h\"\n"
+    for i in infos:
+        header += f'#include "{i.symbol}.h"\n'
+    header += "\n" + _storage_guard("this table set", precision)
+    header += (
+        f"#if UQH_EMPC_MAX_RATE_CELLS < {cfg.attitude.grid.n_cells}\n"
+        f"#error \"the switching data needs UQH_EMPC_MAX_RATE_CELLS >= {cfg.attitude.grid.n_cells}\"\n#endif\n\n"
+        "#ifdef __cplusplus\nextern \"C\" {\n#endif\n\n"
+        "/* identity of the table set: the manifest checksum (TableSet.sha256) */\n"
+        f'#define UQH_EMPC_TABLES_SHA256 "{table_set.sha256}"\n'
+        f'#define UQH_EMPC_TABLES_PRECISION "{precision}"\n'
+        f"#define UQH_EMPC_TABLES_STORAGE_FLOAT {1 if precision == 'float' else 0}\n"
+        f"#define UQH_EMPC_N_ATTITUDE_MODES {n_att}\n"
+        f"#define UQH_EMPC_N_ALTITUDE_MODES {n_alt}\n"
+        f"#define UQH_EMPC_TABLES_BYTES_DOUBLE {sum(i.bytes_double for i in infos)}\n"
+        f"#define UQH_EMPC_TABLES_BYTES_FLOAT {sum(i.bytes_float for i in infos)}\n"
+        f"/* the largest worst-case number of half-plane tests of one controller */\n"
+        f"#define UQH_EMPC_TABLES_WORST_CASE_TESTS {max((i.worst_case_tests for i in infos), default=0)}\n\n"
+        "/* controller of attitude mode j is uqh_empc_attitude[j - 1] (NULL if the set lacks it;\n"
+        " * uqh_empc_evaluate(NULL, ...) returns -UQH_EMPC_STATUS_BAD_TABLE) */\n"
+        f"extern const uqh_empc_controller *const uqh_empc_attitude[{n_att}];\n"
+        f"extern const uqh_empc_controller *const uqh_empc_altitude[{n_alt}];\n"
+        "/* the mode selection of the configuration the tables were built from */\n"
+        "extern const uqh_empc_switching uqh_empc_switching_data;\n\n"
+        "#ifdef __cplusplus\n}\n#endif\n\n#endif /* UQH_EMPC_TABLES_H */\n"
+    )
+
+    def table_of(loop: str, count: int) -> str:
+        items = [f"&{c_name(loop, j)}" if (loop, j) in present else "NULL" for j in range(1, count + 1)]
+        return f"const uqh_empc_controller *const uqh_empc_{loop}[{count}] = {{{', '.join(items)}}};\n"
+
+    switching, _ = _switching(table_set)
+    body = _banner("uqh_empc_tables.c - controller tables by mode and the switching data.", table_set, precision)
+    body += '#include "uqh_empc_tables.h"\n\n'
+    body += table_of("attitude", n_att) + table_of("altitude", n_alt) + "\n" + switching
+    return header, body
+
+
+# -- golden vectors ------------------------------------------------------------------
+
+
+def _margin(table: ControllerTable, t: np.ndarray) -> float:
+    """Smallest margin of the decisions of the point location at the normalised point t: the
+    |a't - c| of the splits on the tree path and, at a list leaf, the |max violation - list
+    tolerance| of each region checked up to the one holding t (0 when none holds: a gap)."""
+    a = table.arrays
+    margin, k = math.inf, 0
+    for _ in range(int(a["tree_depth"][0])):
+        h = int(a["node_hp"][k])
+        if h < 0:
+            break
+        row = a["tree_hp"][h]
+        s = float(row[:-1] @ t)
+        margin = min(margin, abs(s - float(row[-1])))
+        k = int(a["node_next"][k]) + (0 if s <= row[-1] else 1)
+    if int(a["node_hp"][k]) == fmt.LIST_LEAF:
+        g = int(a["node_next"][k])
+        for r in a["list_regions"][a["list_offsets"][g] : a["list_offsets"][g + 1]]:
+            v = table.violation(int(r), t) - table.list_tolerance
+            margin = min(margin, abs(v))
+            if v <= 0:
+                return margin
+        return 0.0
+    return margin
+
+
+def _golden(table_set: TableSet, rng: np.random.Generator) -> str:
+    vectors: list[tuple[str, str, int, np.ndarray, np.ndarray, np.ndarray]] = []
+    for loop, mode in table_set.controllers:
+        table = table_set.controller(loop, mode)
+        lo, hi = table.arrays["theta_lo"], table.arrays["theta_hi"]
+        scale = law_scale(table)
+        picked = 0
+        for _ in range(50 * GOLDEN_PER_CONTROLLER):
+            if picked == GOLDEN_PER_CONTROLLER:
+                break
+            theta = lo + (hi - lo) * rng.uniform(0.02, 0.98, size=lo.shape)
+            if _margin(table, table.unit(theta)) < GOLDEN_MARGIN:
+                continue
+            ev = table.evaluate(theta)
+            if int(ev.status[0]) != 0:
+                continue
+            vectors.append((loop, c_name(loop, mode), int(ev.law[0]), theta, ev.du0[0], scale))
+            picked += 1
+        outside = (lo + hi) / 2
+        outside[0] = hi[0] + (hi[0] - lo[0])  # one box width beyond the upper face
+        vectors.append((loop, c_name(loop, mode), -2, outside, np.zeros(table.n_u), scale))
+    theta_text = ",\n    ".join(", ".join(c_float(x) for x in v[3]) for v in vectors)
+    du0_text = ",\n    ".join(", ".join(c_float(x) for x in v[4]) for v in vectors)
+    scale_text = ",\n    ".join(", ".join(c_float(x) for x in v[5]) for v in vectors)
+    rows = []
+    ot = od = 0
+    for loop, sym, expected, theta, du0, _ in vectors:
+        rows.append(f"    {{&{sym}, \"{sym}\", {theta.size}, {du0.size}, {expected}, {ot}, {od}}}")
+        ot += theta.size
+        od += du0.size
+
+    cfg = table_set.config
+    grid = cfg.attitude.grid
+    cases = []  # (loop 0/1, a, b, previous, expected)
+    values = [0.0, 0.5, -0.5]
+    for e in grid.edges:
+        values += [e, e - 1e-3, e + 1e-3]
+    band_att = cfg.attitude.hysteresis
+    for v1 in values:
+        for v2 in values[:4]:
+            cases.append((0, v1, v2, 0, attitude_mode(grid, v1, v2)))
+            for prev in (1, grid.n_modes):
+                cases.append((0, v1, v2, prev, attitude_mode(grid, v1, v2, prev, band_att)))
+    tilt, band_alt = cfg.altitude.tilt_limit, cfg.altitude.hysteresis
+    for phi in (0.0, tilt, -tilt, tilt - 1e-3, tilt + 1e-3, 1.0):
+        for th in (0.0, -tilt + 5e-4, 0.2):
+            for prev in (0, 1, 2):
+                cases.append((1, phi, th, prev, altitude_mode(phi, th, tilt, prev or None, band_alt)))
+    case_text = ",\n    ".join(f"{{{c[0]}, {c_float(c[1])}, {c_float(c[2])}, {c[3]}, {c[4]}}}" for c in cases)
+    return (
+        "/* uqh_empc_golden.h - golden vectors of the table set "
+        f"{table_set.sha256}:\n"
+        " * parameters sampled in each controller's box (at least GOLDEN_MARGIN from every decision of\n"
+        " * their point location) with the numpy evaluator's first move and law index, one parameter\n"
+        " * outside the box per controller (expected -UQH_EMPC_STATUS_OUTSIDE_BOX), and mode-selection\n"
+        " * cases of uqh_empc.switching. Values in double, to compare with a tolerance relative to\n"
+        " * `scale` (the largest L1 norm of the output's laws). Include in one translation unit. */\n"
+        "#ifndef UQH_EMPC_GOLDEN_H\n#define UQH_EMPC_GOLDEN_H\n\n#include \"uqh_empc_tables.h\"\n\n"
+        "typedef struct uqh_empc_golden {\n"
+        "    const uqh_empc_controller *controller;\n    const char *name;\n"
+        "    int32_t n_theta;\n    int32_t n_u;\n"
+        "    int32_t expected; /* law index (>= 0) or negated status */\n"
+        "    int32_t theta_offset; /* into uqh_empc_golden_theta */\n"
+        "    int32_t du0_offset; /* into uqh_empc_golden_du0 and uqh_empc_golden_scale */\n"
+        "} uqh_empc_golden;\n\n"
+        "typedef struct uqh_empc_golden_mode {\n"
+        "    int32_t loop; /* 0 attitude (a, b = phi_dot, theta_dot), 1 altitude (a, b = phi, theta) */\n"
+        "    double a;\n    double b;\n    int32_t previous;\n    int32_t expected;\n"
+        "} uqh_empc_golden_mode;\n\n"
+        f"#define UQH_EMPC_GOLDEN_COUNT {len(vectors)}\n"
+        f"#define UQH_EMPC_GOLDEN_MODE_COUNT {len(cases)}\n\n"
+        f"static const double uqh_empc_golden_theta[{ot}] = {{\n    {theta_text}\n}};\n\n"
+        f"static const double uqh_empc_golden_du0[{od}] = {{\n    {du0_text}\n}};\n\n"
+        f"static const double uqh_empc_golden_scale[{od}] = {{\n    {scale_text}\n}};\n\n"
+        f"static const uqh_empc_golden uqh_empc_golden_vectors[{len(vectors)}] = {{\n" + ",\n".join(rows) + "\n};\n\n"
+        f"static const uqh_empc_golden_mode uqh_empc_golden_modes[{len(cases)}] = {{\n    {case_text}\n}};\n\n"
+        "#endif /* UQH_EMPC_GOLDEN_H */\n"
+    )
+
+
+# -- writing ---------------------------------------------------------------------------
+
+
+def _write(path: Path, text: str) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", encoding="ascii", newline="\n") as fh:
+            fh.write(text)
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def export_c(table_set: TableSet, out: str | Path, precision: str = "double", seed: int = GOLDEN_SEED) -> ExportReport:
+    """Write the C data files of ``table_set`` into the directory ``out``.
+
+    Parameters
+    ----------
+    table_set : TableSet
+    out : path
+        Created if missing. Data files of controllers no longer in the set are removed.
+    precision : {"double", "float"}
+        Storage precision of the arrays (compile the runtime with ``-DUQH_EMPC_STORAGE_FLOAT``
+        for ``"float"``).
+    seed : int
+        Seed of the golden-vector samples.
+
+    Returns
+    -------
+    ExportReport
+
+    Raises
+    ------
+    ValueError
+        For a bad ``precision``; :class:`ExportError` for a table beyond the C limits.
+    OSError
+        If ``out`` cannot be created or written.
+    """
+    if precision not in PRECISIONS:
+        raise ValueError(f"precision must be 'double' or 'float'; got {precision!r}")
+    out = Path(out)
+    files: dict[str, str] = {}
+    infos: list[ControllerExport] = []
+    for loop, mode in table_set.controllers:
+        header, body, info = _controller_files(table_set, table_set.controller(loop, mode), precision)
+        files[f"{info.symbol}.h"] = header
+        files[f"{info.symbol}.c"] = body
+        infos.append(info)
+    header, body = _set_files(table_set, infos, precision)
+    files["uqh_empc_tables.h"] = header
+    files["uqh_empc_tables.c"] = body
+    files["uqh_empc_golden.h"] = _golden(table_set, np.random.default_rng(seed))
+    out.mkdir(parents=True, exist_ok=True)
+    written = []
+    for name, text in files.items():
+        _write(out / name, text)
+        written.append(out / name)
+    for stale in out.iterdir():
+        if _OWN_FILE.match(stale.name) and stale.name not in files:
+            stale.unlink()
+    return ExportReport(out, precision, table_set.sha256, tuple(written), tuple(infos))

@@ -1,0 +1,319 @@
+"""The native fast path: single evaluations through the C runtime (``runtime/uqh_empc.c``).
+
+A tree walk for one parameter costs well under a microsecond in C but tens of microseconds
+through numpy's per-call overhead, so :meth:`TableSet.first_move` / :meth:`TableSet.evaluate`
+on one parameter call the C evaluator. On first use this module compiles
+``uqh_empc.c`` (double compute, double storage) and a small layout shim with the system C
+compiler (``$CC``, else ``cc``) into a per-user cache directory (``$UQH_EMPC_CACHE_DIR``,
+else ``$XDG_CACHE_HOME/uqh-empc``, else ``~/.cache/uqh-empc``), keyed by the hash of the
+sources, the flags and the compiler; the library is written to a temporary file and
+renamed into place, so concurrent first uses never load a half-written file. Descriptors
+point at the loaded float arrays (no copy) and at int32 copies of the int64 offsets.
+
+Without a compiler (or with ``UQH_EMPC_NATIVE=0``) nothing is compiled and the callers use
+the numpy evaluator, which gives the same results: the same region and law, and ``du0`` equal
+to rounding (the C sums run left to right as in the contract; numpy's ``einsum`` and ``@`` may
+sum in another order, so a parameter within rounding of a split or a facet may, in principle,
+take the neighbouring region, whose law agrees there). Stdlib ``ctypes`` and numpy only; imported lazily by :mod:`uqh_empc.runtime.tables`.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import threading
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = [
+    "descriptor_dims",
+    "ENV_SWITCH",
+    "ENV_CACHE",
+    "MAX_THETA",
+    "MAX_OUTPUTS",
+    "NativeEvaluator",
+    "available",
+    "unavailable_reason",
+    "evaluator",
+    "library_path",
+    "source_dir",
+    "cache_dir",
+]
+
+ENV_SWITCH = "UQH_EMPC_NATIVE"
+"""``UQH_EMPC_NATIVE=0`` forces the numpy path."""
+ENV_CACHE = "UQH_EMPC_CACHE_DIR"
+"""Directory of the compiled library (default: the XDG cache)."""
+
+MAX_THETA = 16
+MAX_OUTPUTS = 4
+"""``UQH_EMPC_MAX_THETA`` / ``UQH_EMPC_MAX_OUTPUTS`` of the compiled runtime (the header defaults)."""
+
+CFLAGS = ("-std=c99", "-O2", "-fPIC", "-shared", "-ffp-contract=off", "-fno-fast-math")
+
+_INTS = ("n_theta", "n_u", "n_laws", "n_tree_hp", "n_nodes", "tree_depth", "n_lists", "n_hyperplanes", "n_regions",
+         "len_center", "len_laws", "len_tree_hp", "len_nodes", "len_list_offsets", "len_list_regions",
+         "len_hyperplanes", "len_region_offsets", "len_region_rows", "len_region_law")  # fmt: skip
+_POINTERS = ("center", "inv_scale", "theta_lo", "theta_hi", "laws", "tree_hp", "node_hp", "node_next", "list_offsets",
+             "list_regions", "hyperplanes", "region_offsets", "region_rows", "region_law")  # fmt: skip
+"""The int32 dimensions and lengths, and the arrays, of ``uqh_empc_controller`` in its field order."""
+
+
+class _Controller(ctypes.Structure):
+    """ctypes mirror of ``uqh_empc_controller`` (double storage, double compute)."""
+
+    _fields_ = (
+        [(name, ctypes.c_int32) for name in _INTS]
+        + [("box_tol", ctypes.c_double), ("list_tol", ctypes.c_double)]
+        + [(name, ctypes.c_void_p) for name in _POINTERS]
+        + [("law_offsets", ctypes.c_int32 * (MAX_OUTPUTS + 1))]
+    )
+
+
+_FIELDS = len(_Controller._fields_)
+
+# Reports the C layout of uqh_empc_controller so that the ctypes mirror is checked, not trusted.
+_SHIM = f"""
+#include <stddef.h>
+#include "uqh_empc.h"
+
+size_t uqh_empc_native_layout(size_t *offsets, size_t n)
+{{
+    const size_t o[{_FIELDS + 2}] = {{
+        {", ".join(f"offsetof(uqh_empc_controller, {name})" for name, _ in _Controller._fields_)},
+        (size_t)UQH_EMPC_MAX_THETA, (size_t)UQH_EMPC_MAX_OUTPUTS}};
+    size_t i;
+    for (i = 0; i < n && i < {_FIELDS + 2}; ++i) {{
+        offsets[i] = o[i];
+    }}
+    return sizeof(uqh_empc_controller);
+}}
+"""
+
+
+_lock = threading.Lock()
+_state: dict[str, Any] = {}  # "lib" (ctypes library) or "reason" (why there is none)
+
+
+def source_dir() -> Path | None:
+    """Directory holding ``uqh_empc.c`` and ``uqh_empc.h``: inside the installed package
+    (a wheel carries them in ``uqh_empc/runtime/_c``), else the repository's ``runtime/``."""
+    try:
+        packaged = resources.files("uqh_empc.runtime") / "_c"
+        if packaged.is_dir() and (packaged / "uqh_empc.c").is_file() and (packaged / "uqh_empc.h").is_file():
+            return Path(str(packaged))
+    except (ModuleNotFoundError, OSError, TypeError):  # pragma: no cover - exotic loaders
+        pass
+    repo = Path(__file__).resolve().parents[3] / "runtime"
+    if (repo / "uqh_empc.c").is_file() and (repo / "uqh_empc.h").is_file():
+        return repo
+    return None
+
+
+def cache_dir() -> Path:
+    """Where the compiled library is kept."""
+    explicit = os.environ.get(ENV_CACHE)
+    if explicit:
+        return Path(explicit)
+    xdg = os.environ.get("XDG_CACHE_HOME")
+    base = Path(xdg) if xdg else Path.home() / ".cache"
+    return base / "uqh-empc"
+
+
+def _compiler() -> str | None:
+    return shutil.which(os.environ.get("CC") or "cc")
+
+
+def _suffix() -> str:
+    return ".dll" if sys.platform == "win32" else ".dylib" if sys.platform == "darwin" else ".so"
+
+
+def library_path() -> Path | None:
+    """Path of the compiled library for the current sources and compiler (None without either)."""
+    src, cc = source_dir(), _compiler()
+    if src is None or cc is None:
+        return None
+    digest = hashlib.sha256()
+    for part in ((src / "uqh_empc.c").read_bytes(), (src / "uqh_empc.h").read_bytes(), _SHIM.encode(),
+                 " ".join(CFLAGS).encode(), cc.encode(), sys.platform.encode(), str(ctypes.sizeof(ctypes.c_void_p)).encode()):  # fmt: skip
+        digest.update(hashlib.sha256(part).digest())
+    return cache_dir() / f"libuqh_empc-{digest.hexdigest()[:20]}{_suffix()}"
+
+
+def _compile(target: Path, src: Path, cc: str) -> None:
+    target.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(dir=target.parent, prefix=".build-") as tmp:
+        shim = Path(tmp) / "uqh_empc_native_shim.c"
+        shim.write_text(_SHIM, encoding="ascii")
+        out = Path(tmp) / f"lib{_suffix()}"
+        cmd = [cc, *CFLAGS, f"-I{src}", str(src / "uqh_empc.c"), str(shim), "-o", str(out)]
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+        if proc.returncode != 0 or not out.is_file():
+            raise OSError(f"{' '.join(cmd)} failed: {(proc.stderr or proc.stdout).strip()[:500]}")
+        os.replace(out, target)  # atomic: a concurrent loader sees the old file or the new one
+
+
+def _load() -> ctypes.CDLL:
+    src, cc = source_dir(), _compiler()
+    if src is None:
+        raise OSError("the C runtime sources (uqh_empc.c, uqh_empc.h) are not installed")
+    if cc is None:
+        raise OSError(f"no C compiler ({os.environ.get('CC') or 'cc'}) on PATH")
+    target = library_path()
+    assert target is not None
+    if not target.is_file():
+        _compile(target, src, cc)
+    try:
+        lib = ctypes.PyDLL(str(target))  # keeps the GIL: the call is far shorter than a GIL round trip
+    except OSError:  # a damaged cache entry: build it again, once
+        _compile(target, src, cc)
+        lib = ctypes.PyDLL(str(target))
+    lib.uqh_empc_native_layout.restype = ctypes.c_size_t
+    lib.uqh_empc_native_layout.argtypes = [ctypes.POINTER(ctypes.c_size_t), ctypes.c_size_t]
+    offsets = (ctypes.c_size_t * (_FIELDS + 2))()
+    size = lib.uqh_empc_native_layout(offsets, _FIELDS + 2)
+    mirror = [getattr(_Controller, name).offset for name, _ in _Controller._fields_]
+    if size != ctypes.sizeof(_Controller) or list(offsets) != [*mirror, MAX_THETA, MAX_OUTPUTS]:
+        raise OSError(f"{target}: the C descriptor layout does not match the ctypes mirror")
+    fn = lib.uqh_empc_evaluate
+    fn.restype = ctypes.c_int
+    fn.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
+    # the same function without argument conversion (called with ctypes objects only): faster
+    fast = lib["uqh_empc_evaluate"]  # item access makes a separate function object
+    fast.restype = ctypes.c_int
+    lib.uqh_empc_evaluate_noconv = fast
+    return lib
+
+
+def _library() -> ctypes.CDLL | None:
+    if "lib" in _state or "reason" in _state:
+        return _state.get("lib")
+    with _lock:
+        if "lib" in _state or "reason" in _state:
+            return _state.get("lib")
+        if os.environ.get(ENV_SWITCH, "1").strip().lower() in ("0", "false", "no", "off"):
+            _state["reason"] = f"disabled by {ENV_SWITCH}={os.environ[ENV_SWITCH]}"
+            return None
+        try:
+            _state["lib"] = _load()
+        except (OSError, subprocess.SubprocessError, ValueError) as exc:
+            _state["reason"] = str(exc)
+            return None
+        return _state["lib"]
+
+
+def available() -> bool:
+    """Whether the native path is in use (compiling it on the first call)."""
+    return _library() is not None
+
+
+def unavailable_reason() -> str | None:
+    """Why the numpy path is used (None when the native path is available)."""
+    _library()
+    return _state.get("reason")
+
+
+def _reset() -> None:
+    """Forget the loaded library and the decision (for tests)."""
+    with _lock:
+        _state.clear()
+
+
+def descriptor_dims(table: Any) -> dict[str, int]:
+    """The int32 dimensions and array lengths of a controller's ``uqh_empc_controller``, by field name.
+
+    Parameters
+    ----------
+    table : ControllerTable
+
+    Returns
+    -------
+    dict
+        ``n_theta``, ``n_u``, ..., ``len_region_law``: every int32 field, in the field order.
+    """
+    a = table.arrays
+    dims = {
+        "n_theta": table.n_theta, "n_u": table.n_u, "n_laws": a["laws"].shape[0], "n_tree_hp": a["tree_hp"].shape[0],
+        "n_nodes": a["node_hp"].shape[0], "tree_depth": int(a["tree_depth"][0]),
+        "n_lists": a["list_offsets"].shape[0] - 1, "n_hyperplanes": a["hyperplanes"].shape[0],
+        "n_regions": a["region_offsets"].shape[0] - 1, "len_center": table.n_theta, "len_nodes": a["node_hp"].shape[0],
+    }  # fmt: skip
+    for name in ("laws", "tree_hp", "list_offsets", "list_regions", "hyperplanes", "region_offsets", "region_rows",
+                 "region_law"):  # fmt: skip
+        dims[f"len_{name}"] = int(a[name].size)
+    return {name: int(dims[name]) for name in _INTS}
+
+
+class NativeEvaluator:
+    """One controller's C descriptor over its numpy arrays, and its single evaluation.
+
+    Parameters
+    ----------
+    table : ControllerTable
+    lib : ctypes library from :func:`_library`
+    """
+
+    def __init__(self, table: Any, lib: ctypes.CDLL) -> None:
+        a = table.arrays
+        keep = {}
+        for name in _POINTERS:
+            dtype = np.float64 if a[name].dtype.kind == "f" else np.int32  # int64 offsets: exact in int32 (checked)
+            arr = np.ascontiguousarray(a[name], dtype=dtype)
+            keep[name] = arr if arr.size else np.zeros(1, dtype=dtype)
+        d = _Controller(**descriptor_dims(table), box_tol=table.box_tolerance, list_tol=table.list_tolerance)
+        for name, arr in keep.items():
+            setattr(d, name, arr.ctypes.data)
+        d.law_offsets[: table.n_u + 1] = [int(v) for v in a["law_offsets"]]
+        self._keep = keep  # the descriptor points into these arrays
+        self._desc = d
+        self._desc_arg = ctypes.c_void_p(ctypes.addressof(d))
+        self._fn = lib.uqh_empc_evaluate_noconv
+        self._local = threading.local()  # per-thread argument buffers: the call is reentrant
+        self.n_theta, self.n_u = table.n_theta, table.n_u
+        self.shape = (self.n_theta,)
+
+    def _buffers(self) -> tuple[np.ndarray, np.ndarray, tuple]:
+        theta = np.empty(self.n_theta)
+        du0 = np.empty(self.n_u)
+        args = (self._desc_arg, ctypes.c_void_p(theta.ctypes.data), ctypes.c_void_p(du0.ctypes.data), None)
+        self._local.buffers = buffers = (theta, du0, args)
+        return buffers
+
+    def __call__(self, theta: np.ndarray) -> tuple[np.ndarray, int, int]:
+        """``(du0, status, law)`` at one parameter ``theta`` (float64, shape (n_theta,)).
+
+        ``du0`` is a new array, NaN with law -1 unless the status is OK (as in the numpy
+        evaluator).
+        """
+        try:
+            t, out, args = self._local.buffers
+        except AttributeError:
+            t, out, args = self._buffers()
+        t[:] = theta  # ctypes arguments are cheapest as fixed buffers (a pointer lookup costs more)
+        r = self._fn(*args)
+        if r >= 0:
+            return out.copy(), 0, r
+        return np.full(self.n_u, np.nan), -r, -1
+
+
+def evaluator(table: Any) -> NativeEvaluator | None:
+    """The native evaluator of a :class:`ControllerTable`, or None (use numpy)."""
+    lib = _library()
+    if lib is None or table.n_theta > MAX_THETA or table.n_u > MAX_OUTPUTS:
+        return None
+    a = table.arrays
+    try:
+        counts = np.diff(a["law_offsets"]).astype(object)
+        if int(np.prod(counts)) > 2**31 - 1 or max(a[name].size for name in _POINTERS) > 2**31 - 1:
+            return None  # the law index or an index does not fit the runtime's int32
+        return NativeEvaluator(table, lib)
+    except (ValueError, TypeError, OverflowError):
+        return None

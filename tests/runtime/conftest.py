@@ -1,0 +1,86 @@
+"""Fixtures of the C-runtime tests: a table set, its C export, and the runtime compiled with it.
+
+The table set is ``tables/seed`` when it exists and loads; otherwise a small set (altitude-1
+and attitude-1 of the seed configuration) is built once into the per-user cache of
+:mod:`uqh_empc.table_cache` (keyed by the configuration and the builder's sources) and reused
+while it loads, or into a temporary directory when the cache is not writable, so these tests
+never fail for lack of tables (with or without pytest's cache provider).
+"""
+
+from __future__ import annotations
+
+import ctypes
+from pathlib import Path
+
+import pytest
+
+from crt_support import PRECISIONS, SEED_TABLES, CLib, _build_mini, _compiler, _declare, _loads, compile_library
+
+
+def _mini_tables(fallback: Path):
+    import uqh_empc
+    from uqh_empc.table_cache import build_key, cache_root
+
+    path = cache_root() / "tables" / f"runtime-mini-{build_key(uqh_empc.seed_config())}"
+    tables = _loads(path)
+    if tables is None:
+        try:
+            _build_mini(path)
+        except OSError:  # the cache is not writable
+            path = fallback / "mini"
+            _build_mini(path)
+        tables = _loads(path)
+    return tables
+
+
+@pytest.fixture(scope="session")
+def table_set(tmp_path_factory):
+    """The seed table set if it is there, else the cached small set."""
+    seed = _loads(SEED_TABLES) if (SEED_TABLES / "manifest.json").exists() else None
+    if seed is not None:
+        return seed
+    tables = _mini_tables(tmp_path_factory.mktemp("runtime-tables"))
+    assert tables is not None, "could not build a small table set"
+    return tables
+
+
+@pytest.fixture(scope="session")
+def cc() -> str:
+    """The system C compiler (the C tests are skipped without one)."""
+    compiler = _compiler()
+    if compiler is None:
+        pytest.skip("no C compiler (cc) on PATH")
+    return compiler
+
+
+@pytest.fixture(scope="session")
+def exports(table_set, tmp_path_factory):
+    """``precision -> directory`` of the table set exported with ``uqh-empc export-c``."""
+    from uqh_empc.export_c import export_c
+
+    out = {}
+    for precision in ("double", "float"):
+        path = tmp_path_factory.mktemp(f"export-{precision}")
+        export_c(table_set, path, precision)
+        out[precision] = path
+    return out
+
+
+@pytest.fixture(scope="session")
+def clibs(cc, exports, tmp_path_factory):
+    """``name -> CLib`` for the precision combinations of :data:`PRECISIONS`, compiled on demand."""
+    cache: dict[str, CLib] = {}
+    root = tmp_path_factory.mktemp("clib")
+
+    def get(name: str) -> CLib:
+        if name not in cache:
+            defines, storage = PRECISIONS[name]
+            path = compile_library(cc, exports[storage], root / f"lib-{name}.so", defines)
+            lib = ctypes.CDLL(str(path))
+            _declare(lib)
+            cache[name] = CLib(name, lib, path)
+        return cache[name]
+
+    return get
+
+

@@ -1,0 +1,278 @@
+"""The C runtime as code: its header mirrors ``Status``, it needs nothing but <stdint.h> and
+<stddef.h>, it builds as C99 (strict flags), under AddressSanitizer + UBSan and as C++, a
+corrupted descriptor returns BAD_TABLE, and the example program replays the golden vectors."""
+
+from __future__ import annotations
+
+import re
+import shutil
+import subprocess
+
+import numpy as np
+import pytest
+
+from crt_support import FIELD, FIELDS, RUNTIME, SEED, SHIM_DIR, STRICT, data_sources, run, sample_box
+from uqh_empc.runtime import Status
+from uqh_empc.runtime import tableformat as fmt
+
+HEADER = RUNTIME / "uqh_empc.h"
+SOURCE = RUNTIME / "uqh_empc.c"
+EXAMPLE = RUNTIME / "example" / "main.c"
+BAD = -int(Status.BAD_TABLE)
+
+
+def test_status_macros_equal_status():
+    text = HEADER.read_text()
+    macros = {m.group(1): int(m.group(2)) for m in re.finditer(r"^#define UQH_EMPC_STATUS_(\w+) (-?\d+)\b", text, re.M)}
+    assert macros == {s.name: int(s.value) for s in Status}
+    assert f"#define UQH_EMPC_SCHEMA {fmt.SCHEMA}\n" in text
+    assert f"#define UQH_EMPC_LEAF ({fmt.LEAF})" in text and f"#define UQH_EMPC_LIST_LEAF ({fmt.LIST_LEAF})" in text
+
+
+def test_runtime_includes_only_stdint_and_stddef(cc, tmp_path):
+    includes = set()
+    for path in (HEADER, SOURCE):
+        text = path.read_text()
+        includes |= set(re.findall(r"^\s*#\s*include\s*([<\"][^>\"]+[>\"])", text, re.M))
+        code = re.sub(r"/\*.*?\*/", "", text, flags=re.S)
+        for banned in ("malloc", "free(", "printf", "FILE", "math.h", "sqrt", "fabs", "isnan", "isfinite", "goto"):
+            assert banned not in code, f"{path.name} uses {banned}"
+    assert includes == {"<stddef.h>", "<stdint.h>", '"uqh_empc.h"'}
+    # freestanding, no library: nothing undefined is left in the object
+    obj = tmp_path / "uqh_empc.o"
+    for defines in ([], ["-DUQH_EMPC_USE_FLOAT", "-DUQH_EMPC_STORAGE_FLOAT"]):
+        run([cc, *STRICT, "-O2", "-ffreestanding", *defines, "-c", str(SOURCE), "-o", str(obj)])
+        nm = shutil.which("nm")
+        if nm is not None:
+            undefined = run([nm, "-u", str(obj)]).stdout.split()
+            assert undefined == [], f"the runtime needs {undefined}"
+
+
+def test_no_recursion_in_the_call_graph():
+    """No function of uqh_empc.c calls itself or one that leads back to it (static call graph)."""
+    code = re.sub(r"/\*.*?\*/", "", SOURCE.read_text(), flags=re.S)
+    bodies = {}
+    for m in re.finditer(r"^(?:static )?[\w ]+?\b(uqh_empc_\w+)\([^;{]*?\)\s*\{", code, re.M | re.S):
+        start = m.end()
+        depth, k = 1, start
+        while depth:
+            depth += {"{": 1, "}": -1}.get(code[k], 0)
+            k += 1
+        bodies[m.group(1)] = code[start:k]
+    calls = {f: {g for g in bodies if re.search(rf"\b{g}\s*\(", body)} for f, body in bodies.items()}
+
+    def reaches(f, target, seen):
+        for g in calls[f]:
+            if g == target or (g not in seen and reaches(g, target, seen | {g})):
+                return True
+        return False
+
+    assert "uqh_empc_evaluate" in bodies and len(bodies) >= 8
+    assert [f for f in bodies if reaches(f, f, {f})] == []
+
+
+def test_descriptors_check_and_worst_case(table_set, clibs, exports):
+    lib = clibs("double").lib
+    for loop, mode in table_set.controllers:
+        table = table_set.controller(loop, mode)
+        a = table.arrays
+        desc = lib.shim_controller(0 if loop == "attitude" else 1, mode)
+        entry = next(e for e in table_set.manifest["controllers"] if (e["loop"], e["mode"]) == (loop, mode))
+        worst = entry["counts"]["worst_case_tests"]
+        assert lib.uqh_empc_check(desc) == 0
+        # the C bound: the depth plus twice the largest list's rows (passes 1 and 2)
+        rows = np.diff(a["region_offsets"])
+        list_rows = [rows[a["list_regions"][lo:hi]].sum() for lo, hi in zip(a["list_offsets"][:-1], a["list_offsets"][1:])]
+        bound = int(a["tree_depth"][0]) + 2 * int(max(list_rows, default=0))
+        assert lib.uqh_empc_worst_case_tests(desc) == bound >= worst
+        header = (exports["double"] / f"uqh_empc_{loop}_{mode}.h").read_text()
+        assert f"#define UQH_EMPC_{loop.upper()}_{mode}_WORST_CASE_TESTS {worst}\n" in header
+    assert lib.shim_sha256().decode() == table_set.sha256
+
+
+def _clone_eval(lib, desc, theta, edit):
+    """Evaluate an exact-size clone after ``edit(clone)``; returns (result, du0, laws, check)."""
+    clone = lib.shim_clone_new(desc)
+    try:
+        edit(clone)
+        d = lib.shim_clone_descriptor(clone)
+        du0 = np.full(4, 7.0)
+        laws = np.full(4, -9, dtype=np.int32)
+        t = np.ascontiguousarray(theta, dtype=np.float64)
+        r = lib.shim_eval(d, t.ctypes.data, t.size, du0.ctypes.data, laws.ctypes.data)
+        assert r >= 0 or lib.shim_region(d, t.ctypes.data, t.size) == r
+        return r, du0, laws, lib.uqh_empc_check(d)
+    finally:
+        lib.shim_clone_free(clone)
+
+
+def _set(lib, field: str, value, index: int = 0):
+    setter = lib.shim_clone_set_real if isinstance(value, float) else lib.shim_clone_set_int
+    return lambda k: setter(k, FIELD[field], index, value)
+
+
+def test_corrupted_descriptor_returns_bad_table(table_set, clibs):
+    lib = clibs("double").lib
+    rng = np.random.default_rng(SEED)
+    for loop, mode in table_set.controllers:
+        table = table_set.controller(loop, mode)
+        a = table.arrays
+        desc = lib.shim_controller(0 if loop == "attitude" else 1, mode)
+        theta = sample_box(table, rng, 1)[0]
+        r, du0, _, check = _clone_eval(lib, desc, theta, lambda k: None)
+        assert r >= 0 and check == 0
+        n_lists, n_regions = a["list_offsets"].size - 1, a["region_offsets"].size - 1
+        cases = {
+            "huge n_theta": _set(lib, "N_THETA", 2**31 - 1),
+            "n_u 0": _set(lib, "N_U", 0),
+            "huge law offset": _set(lib, "LAW_OFFSET", 2**30, table.n_u),
+            "negative depth": _set(lib, "TREE_DEPTH", -1),
+            "NaN box tolerance": _set(lib, "BOX_TOL", float("nan")),
+            "negative box tolerance": _set(lib, "BOX_TOL", -1.0),
+            "infinite list tolerance": _set(lib, "LIST_TOL", float("inf")),
+            "list offsets not from 0": _set(lib, "LIST_OFFSETS", 1),
+            "list offsets not to the entries": _set(lib, "LIST_OFFSETS", int(a["list_regions"].size) + 1, n_lists),
+            "region offsets not to the rows": _set(lib, "REGION_OFFSETS", int(a["region_rows"].size) - 1, n_regions),
+            "root a leaf of no region": lambda k: (_set(lib, "NODE_HP", fmt.LEAF)(k), _set(lib, "NODE_NEXT", n_regions)(k)),
+            "root a list leaf of no list": lambda k: (_set(lib, "NODE_HP", fmt.LIST_LEAF)(k), _set(lib, "NODE_NEXT", n_lists)(k)),
+        }  # fmt: skip
+        # every dimension and length one off (a larger depth is harmless), every array NULL but the box
+        for name in FIELDS[: FIELD["LAW_OFFSET"]]:
+            if name != "TREE_DEPTH":
+                value = int(lib.shim_get_int(desc, FIELD[name]))
+                cases[f"{name} + 1"] = _set(lib, name, value + 1)
+                cases[f"{name} - 1"] = _set(lib, name, value - 1)
+        for name in FIELDS[FIELD["NODE_HP"] : FIELD["BOX_TOL"]] + FIELDS[FIELD["CENTER"] :]:
+            if name not in ("THETA_LO", "THETA_HI"):
+                cases[f"NULL {name}"] = (lambda f: lambda k: lib.shim_clone_set_null(k, f))(FIELD[name])
+        if a["node_hp"][0] >= 0:
+            cases.update({
+                "depth 0": _set(lib, "TREE_DEPTH", 0),
+                "child before its parent": _set(lib, "NODE_NEXT", 0),
+                "child index past the tree": _set(lib, "NODE_NEXT", 2**31 - 1),
+                "right child past the tree": _set(lib, "NODE_NEXT", int(a["node_hp"].size) - 1),
+                "negative child index": _set(lib, "NODE_NEXT", -3),
+                "split index out of range": _set(lib, "NODE_HP", int(a["tree_hp"].shape[0])),
+                "invalid node code": _set(lib, "NODE_HP", -3),
+            })  # fmt: skip
+        for name, edit in cases.items():
+            r, du0, laws, check = _clone_eval(lib, desc, theta, edit)
+            assert r == BAD, f"{loop}-{mode} {name}: returned {r}"
+            assert np.all(du0 == 7.0) and np.all(laws == -9), f"{loop}-{mode} {name}: output written"
+            assert check == int(Status.BAD_TABLE), f"{loop}-{mode} {name}: uqh_empc_check accepts it"
+        # an entry out of range is caught by the check, and by the evaluation that reaches it
+        entries = {
+            "list entry": _set(lib, "LIST_REGIONS", n_regions, int(a["list_regions"].size) - 1),
+            "region row 0": _set(lib, "REGION_ROWS", 0, int(a["region_rows"].size) - 1),
+            "region row past the hyperplanes": _set(lib, "REGION_ROWS", -int(a["hyperplanes"].shape[0]) - 1),
+            "region law": _set(lib, "REGION_LAW", int(np.diff(a["law_offsets"])[-1]), int(a["region_law"].size) - 1),
+            "leaf": _set(lib, "NODE_NEXT", 10**6, int(np.flatnonzero(a["node_hp"] < 0)[-1])),
+        }
+        for name, edit in entries.items():
+            r, du0, laws, check = _clone_eval(lib, desc, theta, edit)
+            assert r == BAD or r >= 0, f"{loop}-{mode} {name}: returned {r}"
+            assert check == int(Status.BAD_TABLE), f"{loop}-{mode} {name}: uqh_empc_check accepts it"
+    # NULL arguments
+    desc = lib.shim_controller(*(0 if table_set.controllers[0][0] == "attitude" else 1, table_set.controllers[0][1]))
+    theta = np.zeros(16)
+    du0 = np.zeros(4)
+    assert lib.uqh_empc_evaluate(None, theta.ctypes.data, du0.ctypes.data, None) == BAD
+    assert lib.uqh_empc_evaluate(desc, None, du0.ctypes.data, None) == BAD
+    assert lib.uqh_empc_evaluate(desc, theta.ctypes.data, None, None) == BAD
+    assert lib.uqh_empc_region(None, theta.ctypes.data) == BAD and lib.uqh_empc_region(desc, None) == BAD
+    assert lib.uqh_empc_check(None) == int(Status.BAD_TABLE)
+    assert lib.uqh_empc_worst_case_tests(None) == -1
+
+
+def _example_cmd(cc, export_dir, out, extra=()):
+    return [cc, *extra, f"-I{RUNTIME}", f"-I{export_dir}", str(EXAMPLE), str(SOURCE), *data_sources(export_dir), "-o", str(out)]
+
+
+@pytest.mark.parametrize(
+    "storage, defines",
+    [("double", []), ("double", ["-DUQH_EMPC_USE_FLOAT"]), ("float", ["-DUQH_EMPC_STORAGE_FLOAT"]),
+     ("float", ["-DUQH_EMPC_STORAGE_FLOAT", "-DUQH_EMPC_USE_FLOAT"])],  # fmt: skip
+)
+def test_example_replays_golden_vectors(cc, exports, tmp_path, storage, defines):
+    exe = tmp_path / "replay"
+    run(_example_cmd(cc, exports[storage], exe, [*defines, "-O2"]))  # a plain cc
+    out = run([str(exe)]).stdout
+    assert ", 0 failures," in out, out
+    checks = int(re.search(r"(\d+) checks", out).group(1))
+    assert checks > 100
+
+
+def test_example_builds_strict(cc, exports, tmp_path):
+    exe = tmp_path / "replay-strict"
+    run(_example_cmd(cc, exports["double"], exe, [*STRICT, "-O2"]))
+    assert ", 0 failures," in run([str(exe)]).stdout
+
+
+def test_wrong_storage_setting_stops_the_build(cc, exports, tmp_path):
+    for storage, defines, message in (("double", ["-DUQH_EMPC_STORAGE_FLOAT"], "compile without -DUQH_EMPC_STORAGE_FLOAT"),
+                                      ("float", [], "compile with -DUQH_EMPC_STORAGE_FLOAT")):  # fmt: skip
+        src = data_sources(exports[storage])[0]
+        proc = subprocess.run(
+            [cc, *STRICT, *defines, f"-I{RUNTIME}", f"-I{exports[storage]}", "-c", src, "-o", str(tmp_path / "x.o")],
+            capture_output=True, text=True,
+        )  # fmt: skip
+        assert proc.returncode != 0 and message in proc.stderr
+
+
+def _sanitizer_available(cc, tmp_path) -> bool:
+    probe = tmp_path / "probe.c"
+    probe.write_text("int main(void) { return 0; }\n")
+    proc = subprocess.run([cc, "-fsanitize=address,undefined", str(probe), "-o", str(tmp_path / "probe")],
+                                        capture_output=True)  # fmt: skip
+    return proc.returncode == 0 and subprocess.run([str(tmp_path / "probe")]).returncode == 0
+
+
+def test_sanitizers_corrupted_descriptors_and_golden_vectors(cc, exports, tmp_path):
+    """AddressSanitizer + UBSan: random parameters, exact-size clones and corrupted descriptors
+    (tests/runtime/c/fuzz_main.c), and the golden vectors."""
+    if not _sanitizer_available(cc, tmp_path):
+        pytest.skip("the compiler cannot build with -fsanitize=address,undefined here")
+    flags = [*STRICT, "-O1", "-g", "-fsanitize=address,undefined", "-fno-sanitize-recover=all", "-fno-omit-frame-pointer"]
+    env = {"ASAN_OPTIONS": "detect_leaks=1:abort_on_error=0", "UBSAN_OPTIONS": "print_stacktrace=1:halt_on_error=1",
+           "PATH": "/usr/bin:/bin"}  # fmt: skip
+    export = exports["double"]
+    objects = []
+    for src in [str(SOURCE), *data_sources(export)]:  # compile the shared part once
+        obj = tmp_path / (src.rsplit("/", 1)[-1] + ".o")
+        run([cc, *flags, f"-I{RUNTIME}", f"-I{export}", "-c", src, "-o", str(obj)])
+        objects.append(str(obj))
+    fuzz = tmp_path / "fuzz"
+    run([cc, *flags, f"-I{RUNTIME}", f"-I{export}", f"-I{SHIM_DIR}", str(SHIM_DIR / "fuzz_main.c"),
+         str(SHIM_DIR / "test_shim.c"), *objects, "-o", str(fuzz)])  # fmt: skip
+    out = run([str(fuzz)], env=env).stdout
+    assert out.strip().endswith("0 failures"), out
+    replay = tmp_path / "replay"
+    run([cc, *flags, f"-I{RUNTIME}", f"-I{export}", str(EXAMPLE), *objects, "-o", str(replay)])
+    assert ", 0 failures," in run([str(replay)], env=env).stdout
+
+
+def test_builds_and_runs_as_cpp(exports, tmp_path):
+    cxx = shutil.which("c++")
+    if cxx is None:
+        pytest.skip("no C++ compiler (c++) on PATH")
+    exe = tmp_path / "replay-cpp"
+    export = exports["double"]
+    run([cxx, "-x", "c++", "-std=c++17", "-Wall", "-Wextra", "-Werror", "-pedantic", "-ffp-contract=off", "-O1",
+         f"-I{RUNTIME}", f"-I{export}", str(EXAMPLE), str(SOURCE), *data_sources(export), "-o", str(exe)])  # fmt: skip
+    assert ", 0 failures," in run([str(exe)]).stdout
+
+
+def test_readme_example_compiles(cc, exports, tmp_path):
+    """The 20-line embedding example of runtime/README.md compiles and links with the tables."""
+    code = re.findall(r"```c\n(.*?)```", (RUNTIME / "README.md").read_text(), re.S)[0]
+    assert len(code.strip().splitlines()) <= 30
+    src = tmp_path / "readme.c"
+    src.write_text(code + "\nint main(void) { uqh_empc_real x[6] = {0}, t[12] = {0}, d[3];\n"
+                   "    t[6] = 1e9; /* clipped to the box */\n"
+                   "    return attitude_first_move(x, t, d) == UQH_EMPC_STATUS_CLIPPED && altitude_mode_of(0, 0) == 1 ? 0 : 1; }\n")  # fmt: skip
+    exe = tmp_path / "readme"
+    export = exports["double"]
+    run([cc, *STRICT, f"-I{RUNTIME}", f"-I{export}", str(src), str(SOURCE), *data_sources(export), "-o", str(exe)])
+    proc = subprocess.run([str(exe)])
+    # the box of every mode holds theta = 0 (the hover point); a set without attitude-1 returns BAD_TABLE
+    assert proc.returncode == 0 or not (export / "uqh_empc_attitude_1.c").exists()
