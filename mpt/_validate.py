@@ -20,6 +20,8 @@ def as_float_array(name: str, value: Any, ndim: int) -> np.ndarray:
     ValueError
         If it has the wrong number of dimensions or non-finite entries.
     """
+    if np.iscomplexobj(value):
+        raise TypeError(f"{name} must be a real array; got complex values")
     try:
         array = np.array(value, dtype=np.float64, copy=True)
     except (TypeError, ValueError) as exc:

@@ -24,6 +24,8 @@ removes the redundant ones.
 
 from __future__ import annotations
 
+import threading
+
 import hashlib
 from dataclasses import dataclass
 
@@ -251,7 +253,8 @@ class Evaluator:
         return CandidateBatch(status, centres, radii, out_rows, out_wit, out_ids, out_lams, out_laws, out_aux, stats)
 
 
-_worker_cache: dict[str, Evaluator] = {}
+_worker_cache = threading.local()
+"""Per thread: the cached evaluator (its native work arrays must not be shared between threads)."""
 
 
 def evaluate_task(
@@ -259,9 +262,8 @@ def evaluate_task(
 ) -> CandidateBatch:
     """Executor task: evaluate a chunk of candidates (the evaluator is cached per worker)."""
     key = dual.digest() + repr(tolerances) + str(max_lp_iterations)
-    evaluator = _worker_cache.get(key)
-    if evaluator is None:
-        _worker_cache.clear()
-        evaluator = Evaluator(dual, tolerances, max_lp_iterations)
-        _worker_cache[key] = evaluator
-    return evaluator.evaluate(active_sets)
+    cached = getattr(_worker_cache, "entry", None)
+    if cached is None or cached[0] != key:
+        cached = (key, Evaluator(dual, tolerances, max_lp_iterations))
+        _worker_cache.entry = cached
+    return cached[1].evaluate(active_sets)

@@ -73,10 +73,20 @@ class SolverSettings:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"{name} must be a positive integer; got {value!r}")
-        if self.max_regions is not None and (not isinstance(self.max_regions, int) or self.max_regions < 1):
+        if self.max_regions is not None and (
+            isinstance(self.max_regions, bool) or not isinstance(self.max_regions, int) or self.max_regions < 1
+        ):
             raise ValueError(f"max_regions must be a positive integer or None; got {self.max_regions!r}")
-        if self.time_limit is not None and not (float(self.time_limit) > 0):
-            raise ValueError(f"time_limit must be positive or None; got {self.time_limit!r}")
+        if self.time_limit is not None and (
+            isinstance(self.time_limit, bool)
+            or not isinstance(self.time_limit, (int, float))
+            or not (0 < float(self.time_limit) < float("inf"))
+        ):
+            raise ValueError(f"time_limit must be a positive number of seconds or None; got {self.time_limit!r}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise ValueError(f"seed must be a non-negative integer; got {self.seed!r}")
+        if not isinstance(self.coverage_repair, bool):
+            raise ValueError(f"coverage_repair must be True or False; got {self.coverage_repair!r}")
         if self.progress is not None and not callable(self.progress):
             raise TypeError("progress must be callable or None")
 

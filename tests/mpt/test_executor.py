@@ -64,12 +64,6 @@ def serial(problems):
 
 
 @pytest.mark.filterwarnings("ignore::RuntimeWarning")
-@pytest.mark.xfail(
-    strict=True,
-    reason="data race: threads share the one cached Evaluator of mpt.dual.evaluate_task (module-level "
-    "_worker_cache) and its native work arrays, so concurrent tasks corrupt each other's results "
-    "(different regions, holes, overlaps, or ValueError 'theta must be finite' in the repair)",
-)
 def test_thread_pool_gives_identical_partition(problems, serial):
     """Repeated, because a race shows only in some runs (each problem, THREAD_REPEATS times)."""
     for name, problem in problems.items():

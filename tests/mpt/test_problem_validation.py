@@ -180,8 +180,6 @@ def test_none_is_rejected_naming_argument(name):
         _make(**{name: None})
 
 
-@pytest.mark.filterwarnings("ignore:Casting complex values")
-@pytest.mark.xfail(strict=True, reason="complex input is cast to real with only a ComplexWarning (imaginary part dropped)")
 def test_complex_input_is_type_error():
     with pytest.raises(TypeError, match=r"^H must be a real array"):
         _make(H=np.eye(2) + 1j * np.array([[0.0, 1.0], [-1.0, 0.0]]))
@@ -231,7 +229,6 @@ def test_tolerances_as_dict_round_trip():
 # ---------------------------------------------------------------------------
 # SolverSettings
 # ---------------------------------------------------------------------------
-_XFAIL_UNVALIDATED = "SolverSettings does not validate this field"
 
 
 @pytest.mark.parametrize(
@@ -254,16 +251,13 @@ _XFAIL_UNVALIDATED = "SolverSettings does not validate this field"
         ("time_limit", float("nan"), ValueError),
         ("tolerances", {"kkt": 1e-7}, TypeError),
         ("progress", "print", TypeError),
-        pytest.param("max_regions", True, ValueError,
-                     marks=pytest.mark.xfail(strict=True, reason="max_regions=True is accepted as 1 (bool not rejected, unlike chunk_size)")),  # fmt: skip
-        pytest.param("time_limit", True, ValueError,
-                     marks=pytest.mark.xfail(strict=True, reason="time_limit=True is accepted as 1 s")),
-        pytest.param("time_limit", "soon", ValueError,
-                     marks=pytest.mark.xfail(strict=True, reason="float('soon') error leaks out without naming time_limit")),
-        pytest.param("seed", "x", ValueError, marks=pytest.mark.xfail(strict=True, reason=_XFAIL_UNVALIDATED + " (seed)")),
-        pytest.param("seed", -1, ValueError, marks=pytest.mark.xfail(strict=True, reason=_XFAIL_UNVALIDATED + " (seed)")),
-        pytest.param("coverage_repair", "no", ValueError,
-                     marks=pytest.mark.xfail(strict=True, reason=_XFAIL_UNVALIDATED + " (coverage_repair='no' is truthy)")),
+        ("max_regions", True, ValueError),
+        ("time_limit", True, ValueError),
+        ("time_limit", "soon", ValueError),
+        ("time_limit", float("inf"), ValueError),
+        ("seed", "x", ValueError),
+        ("seed", -1, ValueError),
+        ("coverage_repair", "no", ValueError),
     ],
 )
 def test_settings_bad_value_names_field(name, value, exc):
