@@ -128,9 +128,10 @@ def check_partition(
     qp = QPOracle(problem, oracle)
     z_qp = np.full((theta.shape[0], problem.n_z), np.nan)
     feasible = np.zeros(theta.shape[0], dtype=bool)
+    infeasible = np.zeros(theta.shape[0], dtype=bool)
     for i, t in enumerate(theta):
         sol = qp.solve(t)
-        feasible[i] = sol.solved
+        feasible[i], infeasible[i] = sol.solved, sol.infeasible
         if sol.solved:
             z_qp[i] = sol.z
     first, inner = partition.locate_all(theta)
@@ -148,7 +149,7 @@ def check_partition(
         n_feasible=int(feasible.sum()),
         holes=int(np.count_nonzero(feasible & ~located)),
         overlaps=int(np.count_nonzero(inner >= 2)),
-        spurious=int(np.count_nonzero(located & ~feasible)),
+        spurious=int(np.count_nonzero(located & infeasible)),
         max_error=float(err.max()) if ok.any() else 0.0,
         max_error_relative=float(rel.max()) if ok.any() else 0.0,
         worst_theta=theta[worst].copy() if worst >= 0 else None,
@@ -156,6 +157,7 @@ def check_partition(
         worst_kkt_region=int(worst_region),
         oracle=oracle,
         errors=err,
+        oracle_failures=int(np.count_nonzero(~feasible & ~infeasible)),
     )
 
 

@@ -31,11 +31,15 @@ class QPSolution:
         Constraint multipliers (>= 0).
     solved : bool
         True when the solver reports an optimal solution.
+    infeasible : bool
+        True when the solver (or a zero constraint row) proves the QP infeasible; a QP that is
+        neither solved nor infeasible is a solver failure (no verdict).
     """
 
     z: np.ndarray
     lam: np.ndarray
     solved: bool
+    infeasible: bool = False
 
     def active_set(self, tol: float) -> tuple[int, ...]:
         """Rows with a positive multiplier, ``lam_i > tol * (1 + max lam)``: strongly active rows."""
@@ -66,22 +70,37 @@ class QPOracle:
 
     # -- DAQP ---------------------------------------------------------------
     def _setup_daqp(self) -> Callable[[np.ndarray], QPSolution]:
+        """DAQP on unit-norm rows: with rows of very different norms (down to 3e-4 in the
+        attitude problems) DAQP declares feasible QPs infeasible or returns infeasible points.
+        Zero rows are parameter conditions, checked directly; the solution is verified."""
         import daqp
 
         p = self.problem
         H = np.array(p.H, order="C")  # writable copies: daqp takes memoryviews
-        G = np.array(p.G, order="C") if p.n_constraints else np.zeros((0, p.n_z))
-        blower = np.full(p.n_constraints, -_INF)
-        sense = np.zeros(p.n_constraints, dtype=np.int32)
+        norms = np.linalg.norm(p.G, axis=1) if p.n_constraints else np.zeros(0)
+        live = norms > 0.0
+        scale = 1.0 / norms[live]
+        G = np.array(p.G[live] * scale[:, None], order="C") if live.any() else np.zeros((0, p.n_z))
+        blower = np.full(G.shape[0], -_INF)
+        sense = np.zeros(G.shape[0], dtype=np.int32)
         settings = {"primal_tol": 1e-12, "dual_tol": 1e-14, "iter_limit": 100000}
+        nan_z, nan_lam = np.full(p.n_z, np.nan), np.full(p.n_constraints, np.nan)
 
         def solve(theta: np.ndarray) -> QPSolution:
+            rhs = p.w + p.S @ theta
+            if np.any(rhs[~live] < 0.0):
+                return QPSolution(nan_z, nan_lam, False, True)
             f = p.f + p.F @ theta
-            bupper = p.w + p.S @ theta
-            x, _, exitflag, info = daqp.solve(H, f, G, bupper, blower, sense, **settings)
-            ok = exitflag in (1, 2)
-            lam = np.asarray(info["lam"], dtype=float) if ok else np.full(p.n_constraints, np.nan)
-            return QPSolution(np.asarray(x, dtype=float) if ok else np.full(p.n_z, np.nan), np.maximum(lam, 0.0), ok)
+            x, _, exitflag, info = daqp.solve(H, f, G, np.ascontiguousarray(rhs[live] * scale), blower, sense, **settings)
+            if exitflag not in (1, 2):
+                return QPSolution(nan_z, nan_lam, False, exitflag == -1)
+            z = np.asarray(x, dtype=float)
+            slack = rhs[live] * scale - G @ z
+            if slack.size and slack.min() < -1e-9 * (1.0 + np.abs(rhs[live] * scale).max()):
+                return QPSolution(nan_z, nan_lam, False, False)  # an unverified "optimum": no verdict
+            lam = np.zeros(p.n_constraints)
+            lam[live] = np.maximum(np.asarray(info["lam"], dtype=float), 0.0) * scale
+            return QPSolution(z, lam, True)
 
         return solve
 
@@ -106,10 +125,11 @@ class QPOracle:
             q = p.f + p.F @ theta
             b = p.w + p.S @ theta
             sol = clarabel.DefaultSolver(P, q, A, b, cones, settings).solve()
-            ok = str(sol.status) in ("Solved", "AlmostSolved")
+            status = str(sol.status)
+            ok = status in ("Solved", "AlmostSolved")
             z = np.asarray(sol.x, dtype=float) if ok else np.full(p.n_z, np.nan)
             lam = np.asarray(sol.z, dtype=float) if ok else np.full(p.n_constraints, np.nan)
-            return QPSolution(z, np.maximum(lam, 0.0), ok)
+            return QPSolution(z, np.maximum(lam, 0.0), ok, status in ("PrimalInfeasible", "AlmostPrimalInfeasible"))
 
         return solve
 
@@ -134,6 +154,6 @@ class QPOracle:
             ok = res.info.status_val in (1, 2)  # solved, solved inaccurate
             z = np.asarray(res.x, dtype=float) if ok else np.full(p.n_z, np.nan)
             lam = np.asarray(res.y, dtype=float) if ok else np.full(p.n_constraints, np.nan)
-            return QPSolution(z, np.maximum(lam, 0.0), ok)
+            return QPSolution(z, np.maximum(lam, 0.0), ok, res.info.status_val in (-3, 3))  # (inaccurate) infeasible
 
         return solve

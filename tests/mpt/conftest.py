@@ -257,11 +257,12 @@ def assert_solved():
     """
 
     def check(problem, partition, n_samples, rng, *, oracle="daqp", error_tol=TOL.error, kkt_tol=TOL.kkt,
-              relative=False, probes=0, extra_points=None, status=SolveStatus.SOLVED, what="partition"):  # fmt: skip
+              relative=False, probes=0, extra_points=None, status=SolveStatus.SOLVED, what="partition",
+              max_oracle_failures=0):  # fmt: skip
         assert partition.status == status, f"{what}: status {partition.status.name}, expected {status.name}"
         report = mpt.check_partition(problem, partition, n_samples, rng, oracle=oracle, extra_points=extra_points)
         info = f"{what}: {report.as_dict()}"
-        assert report.oracle_failures == 0, info
+        assert report.oracle_failures <= max_oracle_failures, info
         assert report.holes == 0, "holes: " + info
         assert report.overlaps == 0, "overlaps: " + info
         assert report.spurious == 0, "spurious points: " + info

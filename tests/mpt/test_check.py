@@ -101,12 +101,6 @@ def test_the_three_oracles_agree(rng):
 # ---------------------------------------------------------------------------
 # oracle defects found while writing these tests (minimal reproducers)
 # ---------------------------------------------------------------------------
-@pytest.mark.xfail(
-    strict=True,
-    reason="QPOracle('clarabel') maps Clarabel's InsufficientProgress to 'infeasible' and check_partition never "
-    "counts oracle_failures: a feasible point (DAQP solves it, the table's z is feasible and optimal) is "
-    "reported as a spurious table point",
-)
 def test_clarabel_insufficient_progress_is_not_infeasibility():
     problem = double_integrator(10)
     theta = np.array([-3.805718737150552, 0.4640993806916178])
@@ -121,11 +115,6 @@ def _roll_axis():
     return bp.hard_attitude_axis("roll")
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="QPOracle('daqp') passes the unscaled rows (norms down to 3.2e-4) to DAQP, which then reports "
-    "this feasible QP infeasible (exitflag -1, 0 iterations); with unit-norm rows DAQP solves it",
-)
 def test_daqp_oracle_on_badly_scaled_rows_feasibility():
     problem = _roll_axis()
     theta = np.array([1.5707878118714842, 0.0033544276724560528, 0.000960681796609447])
@@ -134,11 +123,6 @@ def test_daqp_oracle_on_badly_scaled_rows_feasibility():
     assert mpt.QPOracle(problem, "daqp").solve(theta).solved
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="QPOracle('daqp') on unscaled rows returns an 'optimum' violating a row of norm 3.2e-4 by 2.8e-5 "
-    "(and 0.85 away from the true optimum, which the table gives)",
-)
 def test_daqp_oracle_on_badly_scaled_rows_solution():
     problem = _roll_axis()
     theta = np.array([1.5706975324546824, 0.03221519988860436, -9.817990181999999])

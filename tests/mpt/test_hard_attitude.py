@@ -86,11 +86,6 @@ def test_full_law_is_the_block_diagonal_assembly(hard_attitude, hard_attitude_ax
     np.testing.assert_allclose(z[~full_nan], assembled[~full_nan], atol=10 * tol.law_equal, rtol=tol.law_equal)
 
 
-DAQP_SCALING_BUG = (
-    "mpt.QPOracle('daqp') passes G unscaled; rows of norm ~3e-4 make DAQP report feasible QPs infeasible "
-    "(exitflag -1 at iteration 0) or return infeasible 'optima', so check_partition counts spurious points "
-    "(the table is right: see test_axis_table_against_tight_qp)"
-)
 
 
 def test_full_problem_check_partition(hard_attitude, assert_solved, rng):
@@ -108,10 +103,8 @@ def test_full_problem_against_tight_qp(hard_attitude, assert_table, probe_points
 
 @pytest.mark.parametrize(
     "axis",
-    [pytest.param("roll", marks=pytest.mark.xfail(strict=True, reason=DAQP_SCALING_BUG)),
-     pytest.param("pitch", marks=pytest.mark.xfail(strict=True, reason=DAQP_SCALING_BUG)),
-     "yaw"],
-)  # fmt: skip
+    ["roll", "pitch", "yaw"],
+)
 def test_axis_check_partition(axis, hard_attitude_axes, assert_solved, rng):
     problem, part = hard_attitude_axes[axis]
     assert_solved(problem, part, 10_000, rng, what=f"hard attitude {axis} axis")

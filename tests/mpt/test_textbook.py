@@ -34,19 +34,15 @@ def test_double_integrator_independent_cross_check(N, double_integrators, cross_
     cross_check(problem, partition, theta)
 
 
-_CLARABEL_STATUS_BUG = (
-    "mpt.QPOracle('clarabel') reports Clarabel's InsufficientProgress as infeasible and check_partition never "
-    "counts oracle_failures, so a table point there is counted 'spurious' (theta = [-3.8057187, 0.4640994])"
-)
 
 
-@pytest.mark.parametrize(
-    "N", [2, 6, pytest.param(10, marks=pytest.mark.xfail(strict=True, reason=_CLARABEL_STATUS_BUG))]
-)
+@pytest.mark.parametrize("N", [2, 6, 10])
 def test_double_integrator_check_partition_with_clarabel(N, double_integrators, assert_solved, rng, tol):
+    """Clarabel stops with InsufficientProgress at a few parameters (N = 10: 1 of 3000): those are
+    oracle failures, not table errors (a failure is neither a hole nor a spurious point)."""
     problem, partition = double_integrators[N]
     assert_solved(problem, partition, 3000, rng, oracle="clarabel", error_tol=tol.error_clarabel, relative=True,
-                  what=f"double integrator N={N} vs Clarabel")  # fmt: skip
+                  what=f"double integrator N={N} vs Clarabel", max_oracle_failures=3)  # fmt: skip
 
 
 @pytest.mark.parametrize("N", [2, 6, 10])
