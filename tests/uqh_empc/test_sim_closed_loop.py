@@ -160,16 +160,24 @@ def test_custom_controller_factory():
 
 
 def _explicit_tables():
-    from uqh_empc import runtime
+    """The seed table set: ``tables/seed`` when complete and current, else built once into the cache."""
+    from uqh_empc.runtime import load_tables
+    from uqh_empc.table_cache import seed_tables
 
-    load = getattr(runtime, "load_tables", None)
-    path = Path(__file__).resolve().parents[2] / "tables" / "seed"
-    if load is None or not path.is_dir():
-        pytest.skip("no explicit table set yet (uqh_empc.runtime.load_tables and tables/seed)")
-    return load(path)
+    return load_tables(seed_tables())
 
 
 EXPLICIT_STATE_TOL = 1e-4  # rad, m (section 8 / issue 6)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["S0", "S1", "S2", "S3", "S4", "S5"])
+def test_explicit_scenario_criteria(name):
+    """Section 8 with the explicit controller (the runtime's Controller on the seed tables), seed 0."""
+    result = simulate(name, "explicit", seed=0, tables=_explicit_tables())
+    failed = {c.id: (c.value, c.relation, c.threshold) for c in evaluate(result).failed}
+    unexpected = {k: v for k, v in failed.items() if k not in SPEC_CONFLICTS.get((name, 0), set())}
+    assert not unexpected, f"{name} explicit: {unexpected}"
 
 
 @pytest.mark.slow
