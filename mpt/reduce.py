@@ -52,7 +52,8 @@ class ReducedPartition:
         An interior point of each region (its Chebyshev centre).
     radii : (N,) ndarray
     law_tolerance, hyperplane_tolerance : float
-        The absolute tolerances used to merge laws and hyperplanes.
+        The absolute tolerances used to merge laws (the largest over the outputs: a merged law
+        differs from a region's own law by at most this anywhere in the unit box) and hyperplanes.
     counts : dict
         Before/after counts: regions, laws, halfspace rows, hyperplanes.
     """
@@ -155,8 +156,11 @@ def _canonical_sign(rows: np.ndarray) -> np.ndarray:
     return np.where(lead >= 0, 1.0, -1.0)
 
 
-def _dedup(rows: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray]:
-    """Merge rows (flattened vectors) that agree within ``tol`` (max-norm); first occurrence wins.
+def _dedup(rows: np.ndarray, tol: float, norm: str = "max") -> tuple[np.ndarray, np.ndarray]:
+    """Merge rows (flattened vectors) that agree within ``tol``; first occurrence wins.
+
+    ``norm`` is "max" (largest difference) or "l1" (sum of differences: for laws ``[a, b]`` it bounds
+    the difference of the two laws anywhere in the unit box).
 
     Returns the unique rows (in order of first occurrence) and the index of each input row's
     representative. Rows are bucketed on a grid 1000 times coarser than ``tol``; rows that
@@ -173,7 +177,8 @@ def _dedup(rows: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray]:
         key = keys[i].tobytes() if keys is not None else rows[i].tobytes()
         members = buckets.setdefault(key, [])
         for u in members:
-            if np.max(np.abs(rows[unique[u]] - rows[i])) <= tol:
+            diff = np.abs(rows[unique[u]] - rows[i])
+            if (diff.sum() if norm == "l1" else diff.max()) <= tol:
                 rep[i] = u
                 break
         else:
@@ -197,8 +202,9 @@ def reduce_partition(
         Rows of the optimiser law to keep (e.g. ``slice(0, n_u)`` for the
         first move); all by default.
     tolerances : Tolerances, optional
-        ``law`` (relative to the largest law coefficient) and ``hyperplane``
-        (absolute, unit rows) merge tolerances; the partition's by default.
+        ``law`` (the largest difference of two merged laws anywhere in the unit box, relative
+        to the output's largest magnitude at the region centres, at least 1) and
+        ``hyperplane`` (absolute, unit rows) merge tolerances; the partition's by default.
 
     Returns
     -------
@@ -210,12 +216,14 @@ def reduce_partition(
     outputs = slice(None) if outputs is None else outputs
     laws_full = partition.laws_unit[:, outputs, :]
     N, n_out = laws_full.shape[0], laws_full.shape[1]
-    scale = float(np.max(np.abs(laws_full))) if N else 1.0
-    law_tol = tol.law * max(scale, 1.0)
+    centres = np.hstack([partition.centres_unit, np.ones((N, 1))])
     laws = []
     region_law = np.zeros((N, n_out), dtype=np.int32)
+    law_tols = []
     for j in range(n_out):
-        unique, rep = _dedup(laws_full[:, j, :], law_tol)
+        size = float(np.max(np.abs(np.einsum("rk,rk->r", laws_full[:, j, :], centres)))) if N else 1.0
+        law_tols.append(tol.law * max(size, 1.0))
+        unique, rep = _dedup(laws_full[:, j, :], law_tols[-1], "l1")
         laws.append(np.ascontiguousarray(unique))
         region_law[:, j] = rep
     rows = np.column_stack([partition.A_unit, partition.b_unit])
@@ -245,4 +253,5 @@ def reduce_partition(
     )
     for a in (*arrays.values(), *laws):
         a.setflags(write=False)
-    return ReducedPartition(**arrays, laws=tuple(laws), law_tolerance=law_tol, hyperplane_tolerance=tol.hyperplane, counts=counts)
+    return ReducedPartition(**arrays, laws=tuple(laws), law_tolerance=max(law_tols, default=tol.law),
+                            hyperplane_tolerance=tol.hyperplane, counts=counts)  # fmt: skip

@@ -47,9 +47,10 @@ class Tolerances:
     symmetry : float
         Relative asymmetry ``max|H - H'| / max|H|`` tolerated in a Hessian.
     law : float
-        Two affine laws are the same law when their coefficients differ by at
-        most this, relative to the larger coefficient magnitude (law
-        deduplication).
+        Two affine laws of one output are the same law when they differ by at
+        most this anywhere in the unit box (sum of the coefficient differences),
+        relative to the output's largest magnitude at the region centres (at
+        least 1): law deduplication.
     hyperplane : float
         Two unit-norm hyperplanes are the same when their coefficients differ by
         at most this (hyperplane deduplication).

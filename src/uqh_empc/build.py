@@ -151,6 +151,7 @@ def build_controller(
         "regions": len(partition),
         "laws": [int(x) for x in reduced.n_laws],
         "joint_laws": reduced.counts["joint_laws"],
+        "law_tolerance": reduced.law_tolerance,
         "hyperplanes": int(reduced.hyperplanes.shape[0]),
         "tree_nodes": tree.n_nodes,
         "tree_leaves": st["leaves"],
