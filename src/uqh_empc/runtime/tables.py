@@ -225,7 +225,9 @@ class ControllerTable:
         s = _dot(hp[:, :-1], t[point[pair]])
         v = np.where(refs > 0, s - hp[:, -1], hp[:, -1] - s)
         worst = np.full(cand.size, -np.inf)
-        np.maximum.at(worst, pair, v)
+        has = n_rows > 0  # pairs are contiguous runs of their rows
+        if v.size:
+            worst[has] = np.maximum.reduceat(v, (np.cumsum(n_rows) - n_rows)[has])
         holds = worst <= self.list_tolerance
         first = np.full(lists.size, -1, dtype=np.int64)
         order = np.arange(cand.size)[::-1]  # the last write wins: the first holding candidate
