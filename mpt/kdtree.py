@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 
 from mpt.reduce import ReducedPartition
-from mpt.tree import region_support
+from mpt.tree import region_support, walk
 
 LEAF = -1
 """``node_hp`` of a leaf labelled by one region (``node_next`` is the region)."""
@@ -128,17 +128,7 @@ class RegionTree:
     def leaf_of(self, unit: np.ndarray) -> np.ndarray:
         """Leaf node of each normalised point, vectorised over ``(P, n)``."""
         unit = np.atleast_2d(np.asarray(unit, dtype=float))
-        node = np.zeros(unit.shape[0], dtype=np.int64)
-        A, b = self.hyperplanes[:, :-1], self.hyperplanes[:, -1]
-        for _ in range(self.depth):
-            h = self.node_hp[node]
-            idx = np.flatnonzero(h >= 0)
-            if idx.size == 0:
-                break
-            hi = h[idx]
-            right = np.einsum("ij,ij->i", A[hi], unit[idx]) > b[hi]
-            node[idx] = self.node_next[node[idx]] + right
-        return node
+        return walk(self.hyperplanes, self.node_hp, self.node_next, self.depth, unit)
 
     def locate(self, unit: np.ndarray, reduced: ReducedPartition, tol: float = 1e-9) -> np.ndarray:
         """Region of each normalised point (no box check), shape ``(P,)``.

@@ -148,17 +148,7 @@ class SearchTree:
             Slack of the list-leaf checks (normalised distance).
         """
         unit = np.atleast_2d(np.asarray(unit, dtype=float))
-        node = np.zeros(unit.shape[0], dtype=np.int64)
-        A, b = self.hyperplanes[:, :-1], self.hyperplanes[:, -1]
-        for _ in range(self.depth):
-            h = self.node_hp[node]
-            internal = h >= 0
-            if not internal.any():
-                break
-            idx = np.flatnonzero(internal)
-            hi = h[idx]
-            right = np.einsum("ij,ij->i", A[hi], unit[idx]) > b[hi]
-            node[idx] = self.node_next[node[idx]] + right
+        node = walk(self.hyperplanes, self.node_hp, self.node_next, self.depth, unit)
         law = self.node_next[node].astype(np.int64)
         for i in np.flatnonzero(self.node_hp[node] == LIST_LEAF):
             law[i] = self.cand_law[self._pick(int(law[i]), unit[i], tol)]
@@ -173,6 +163,22 @@ class SearchTree:
             if np.all(np.where(refs > 0, s <= hp[:, -1] + tol, s >= hp[:, -1] - tol)):
                 return c
         return hi - 1
+
+
+def walk(hyperplanes: np.ndarray, node_hp: np.ndarray, node_next: np.ndarray, depth: int, unit: np.ndarray) -> np.ndarray:
+    """Leaf node reached by each point of ``unit`` (P, n): at node k with ``node_hp[k] = h >= 0`` go to
+    ``node_next[k]`` if ``a_h' x <= b_h``, else to ``node_next[k] + 1``; at most ``depth`` steps."""
+    node = np.zeros(unit.shape[0], dtype=np.int64)
+    A, b = hyperplanes[:, :-1], hyperplanes[:, -1]
+    for _ in range(depth):
+        h = node_hp[node]
+        idx = np.flatnonzero(h >= 0)
+        if idx.size == 0:
+            break
+        hi = h[idx]
+        right = np.einsum("ij,ij->i", A[hi], unit[idx]) > b[hi]
+        node[idx] = node_next[node[idx]] + right
+    return node
 
 
 _ERRORS = {
