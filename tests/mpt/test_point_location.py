@@ -43,6 +43,15 @@ def _assert_tree_shape(tree):
     assert np.all(np.diff(tree.list_offsets) >= 1)
 
 
+def _assert_tree_matches(tree, reduced, unit):
+    """The region tree's first move equals the sequential search's wherever that finds a region."""
+    seq = reduced.locate(unit, 1e-9)
+    ok = seq >= 0
+    got = tree.locate(unit[ok], reduced)
+    err = np.abs(_first_move(reduced, got, unit[ok]) - _first_move(reduced, seq[ok], unit[ok]))
+    assert err.max() <= LAW_ERROR
+
+
 @pytest.fixture(scope="module")
 def di5():
     from mpt.examples import double_integrator
@@ -74,11 +83,7 @@ def test_region_tree_equals_the_sequential_search(double_integrators, probe_poin
     _assert_tree_shape(tree)
     rng = np.random.default_rng(SEED + N)
     unit = _samples(red, part, rng, probe_points=probe_points)
-    seq = red.locate(unit, 1e-9)
-    ok = seq >= 0
-    got = tree.locate(unit[ok], red)
-    err = np.abs(_first_move(red, got, unit[ok]) - _first_move(red, seq[ok], unit[ok]))
-    assert err.max() <= LAW_ERROR
+    _assert_tree_matches(tree, red, unit)
     assert tree.depth == tree.stats["depth_max"] and tree.worst_case_tests >= tree.depth
 
 
@@ -90,11 +95,7 @@ def test_region_tree_on_random_mpqps(make_random_mpqp, seed):
     red = reduce_partition(part, slice(0, 2))
     tree = build_region_tree(red, RegionTreeSettings(leaf_size=2))
     _assert_tree_shape(tree)
-    unit = rng.uniform(-1, 1, (5000, red.n_theta))
-    seq = red.locate(unit, 1e-9)
-    ok = seq >= 0
-    got = tree.locate(unit[ok], red)
-    assert np.abs(_first_move(red, got, unit[ok]) - _first_move(red, seq[ok], unit[ok])).max() <= LAW_ERROR
+    _assert_tree_matches(tree, red, rng.uniform(-1, 1, (5000, red.n_theta)))
 
 
 def test_region_tree_beats_the_sequential_search_on_the_hard_attitude_variant(hard_attitude):
@@ -104,11 +105,7 @@ def test_region_tree_beats_the_sequential_search_on_the_hard_attitude_variant(ha
     # the worst query tests at most a hundredth of the rows the sequential search may test
     assert 100 * tree.worst_case_tests <= red.region_rows.shape[0]
     rng = np.random.default_rng(SEED)
-    unit = rng.uniform(-1, 1, (4000, red.n_theta))
-    seq = red.locate(unit, 1e-9)
-    ok = seq >= 0
-    got = tree.locate(unit[ok], red)
-    assert np.abs(_first_move(red, got, unit[ok]) - _first_move(red, seq[ok], unit[ok])).max() <= LAW_ERROR
+    _assert_tree_matches(tree, red, rng.uniform(-1, 1, (4000, red.n_theta)))
 
 
 def test_facet_tree_on_merged_pieces(di5):
