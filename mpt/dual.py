@@ -20,13 +20,20 @@ through ``R^{-1}`` instead of ``H^{-1}`` keeps nearly singular Hessians usable.
 The critical region is ``{lambda_A >= 0, mu_I >= 0} ∩ box``; the native kernel
 builds its normalised half-spaces, tests them with one Chebyshev LP and
 removes the redundant ones.
+
+The dual-form recovery ``z = z_f + R^{-1} Q' W`` cancels when the unconstrained
+optimiser is much larger than the constrained one (nearly singular ``H``: on
+the CDC problem 23, ``|z_f| ~ 1e6`` against ``|z| ~ 10`` loses five digits).
+The stored laws of a full region are therefore re-solved from the primal KKT
+system (:func:`primal_laws`, one LU solve with ``n + 1`` right-hand sides);
+the kernel's laws only serve the region's half-spaces.
 """
 
 from __future__ import annotations
 
-import threading
-
 import hashlib
+import threading
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -38,6 +45,9 @@ from mpt.status import CandidateStatus
 from mpt.tolerances import Tolerances
 
 FLAG_MINIMAL = 1
+
+REFINEMENT_STEPS = 2
+"""Mixed-precision refinement steps of :func:`primal_laws` (each gains ``-log10(cond eps)`` digits)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -58,6 +68,14 @@ class DualForm:
         Unconstrained optimiser law.
     dnorm : (m,) ndarray
         Row norms of ``D``, the scale references of the constant-row tests.
+    H : (n_z, n_z) ndarray
+        The Hessian (for the primal KKT solve of the stored laws).
+    G : (m, n_z) ndarray
+        The constraint matrix.
+    C : (n_z, n + 1) ndarray
+        Linear cost law ``f + F theta = C [vartheta; 1]``.
+    E : (m, n + 1) ndarray
+        Right-hand side law ``w + S theta = E [vartheta; 1]``.
     incompatible : tuple of int
         Bitmask per row of the rows it can never be active together with
         (parallel or anti-parallel dual rows).
@@ -69,6 +87,10 @@ class DualForm:
     Rinv: np.ndarray
     Zf: np.ndarray
     dnorm: np.ndarray
+    H: np.ndarray
+    G: np.ndarray
+    C: np.ndarray
+    E: np.ndarray
     incompatible: tuple[int, ...]
 
     @property
@@ -86,7 +108,7 @@ class DualForm:
     def digest(self) -> str:
         """A content hash (used to cache the native problem in executor workers)."""
         h = hashlib.sha256()
-        for a in (self.M, self.D, self.Rinv, self.Zf):
+        for a in (self.M, self.D, self.Rinv, self.Zf, self.H, self.G, self.C, self.E):
             h.update(np.ascontiguousarray(a).tobytes())
         return h.hexdigest()
 
@@ -111,10 +133,61 @@ def build_dual(problem: MPQP, normalization: Normalization, tolerances: Toleranc
     D = np.column_stack([S_n, w_n]) - G @ Zf
     dnorm = np.sqrt(np.sum(D * D, axis=1))
     incompatible = _incompatible_pairs(M, Mnorm, tolerances)
-    arrays = [np.ascontiguousarray(a, dtype=np.float64) for a in (M, Mnorm, D, Rinv, Zf, dnorm)]
+    primal = (problem.H, G, np.column_stack([F_n, f_n]), np.column_stack([S_n, w_n]))
+    arrays = [np.ascontiguousarray(a, dtype=np.float64) for a in (M, Mnorm, D, Rinv, Zf, dnorm, *primal)]
     for a in arrays:
         a.setflags(write=False)
     return DualForm(*arrays, incompatible=incompatible)
+
+
+def primal_laws(dual: DualForm, active: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray] | None:
+    """The optimiser and multiplier laws of an active set from the primal KKT system.
+
+    Solves ``[[H, G_A'], [G_A, 0]] [Z; Lambda] = [-C; E_A]`` by LU with partial
+    pivoting and :data:`REFINEMENT_STEPS` steps of mixed-precision iterative
+    refinement (residuals in ``numpy.longdouble``). Plain double LU leaves errors
+    of ``cond(KKT) eps |Z|`` in the coefficients, in no particular direction, so
+    a law with large cancelling coefficients (nearly singular ``H``) can be off by
+    1e-5 where it is evaluated; the refined law is the exact one rounded (where
+    ``longdouble`` is wider than double, as on x86-64 Linux; elsewhere the
+    refinement is in fixed precision and the bound is ``cond eps`` again).
+
+    Parameters
+    ----------
+    dual : DualForm
+    active : tuple of int
+        The active rows (LICQ must hold, so the KKT matrix is nonsingular).
+
+    Returns
+    -------
+    (Z, Lambda) : ((n_z, n + 1) ndarray, (|A|, n + 1) ndarray), or None
+        ``None`` if the KKT matrix is numerically singular (the caller keeps the
+        kernel's laws).
+    """
+    from scipy.linalg import LinAlgWarning, lu_factor, lu_solve
+
+    nz, k = dual.n_z, len(active)
+    idx = list(active)
+    GA = dual.G[idx]
+    K = np.zeros((nz + k, nz + k))
+    K[:nz, :nz] = dual.H
+    K[:nz, nz:] = GA.T
+    K[nz:, :nz] = GA
+    rhs = np.vstack([-dual.C, dual.E[idx]])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", LinAlgWarning)
+        try:
+            lu = lu_factor(K, check_finite=False)
+        except (LinAlgWarning, ValueError, np.linalg.LinAlgError):
+            return None
+    sol = lu_solve(lu, rhs, check_finite=False)
+    K_wide, rhs_wide = K.astype(np.longdouble), rhs.astype(np.longdouble)
+    for _ in range(REFINEMENT_STEPS):
+        residual = (rhs_wide - K_wide @ sol.astype(np.longdouble)).astype(np.float64)
+        sol = sol + lu_solve(lu, residual, check_finite=False)
+    if not np.all(np.isfinite(sol)):
+        return None
+    return sol[:nz], sol[nz:]
 
 
 def _incompatible_pairs(M: np.ndarray, Mnorm: np.ndarray, tolerances: Tolerances) -> tuple[int, ...]:
@@ -247,8 +320,12 @@ class Evaluator:
             out_rows[i] = rows[i, :q].copy()
             out_wit[i] = witness[i, :q].copy()
             out_ids[i] = row_ids[i, :q].copy()
-            out_lams[i] = lams[i, :k].copy()
-            out_laws[i] = zs[i].copy()
+            refined = primal_laws(dual, active_sets[i])
+            if refined is None:
+                out_lams[i] = lams[i, :k].copy()
+                out_laws[i] = zs[i].copy()
+            else:
+                out_laws[i], out_lams[i] = refined
         out_aux = [tuple(int(j) for j in aux[i, : n_aux[i]]) for i in range(c)]
         return CandidateBatch(status, centres, radii, out_rows, out_wit, out_ids, out_lams, out_laws, out_aux, stats)
 

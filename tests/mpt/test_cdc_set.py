@@ -107,14 +107,13 @@ def test_cdc_partial_partition_is_exact_inside_its_regions(i, limit, cdc_problem
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="issue 3, open: laws lose ~5 digits on nearly singular Hessians (dual-form "
-                   "recovery z = Zf + R^-1 Q'W cancels |Zf| ~ 1e6 down to |z| ~ 10); needs primal refinement")
 def test_cdc_23_laws_are_exact_at_the_centres_of_its_first_regions(cdc_problems, tol):
     """CDC 23 (min eigenvalue of H 1.8e-5, cond 5.9e6): regions 18877 and 20048 of the default walk
-    (8 active rows, KKT matrix conditioned 3e3 and 5e5) have laws 1.9e-7 and 2.1e-7 from the exact
-    optimiser at their own Chebyshev centres (DAQP and an LU solve of the KKT system agree with the
-    50-digit solution to 1e-12; our KKT residual, scaled, is 4e-11, so check_partition's KKT test
-    does not see it)."""
+    (8 active rows, KKT matrix conditioned 3e3 and 5e5) had laws 1.9e-7 and 2.1e-7 from the exact
+    optimiser at their own Chebyshev centres while the laws came from the dual-form recovery (DAQP
+    and an LU solve of the KKT system agree with the 50-digit solution to 1e-12; the scaled KKT
+    residual was 4e-11, so check_partition's KKT test did not see it). The stored laws now come from
+    the primal KKT solve (mpt.dual.primal_laws)."""
     problem = cdc_problems[23]
     partial = mpt.solve_mpqp(problem, SolverSettings(max_regions=20100))
     assert partial.status == SolveStatus.REGION_LIMIT
