@@ -4,6 +4,13 @@ Three independent methods: DAQP (dual active set, exact to ~1e-14 on
 well-conditioned problems), Clarabel (interior point at gap/feasibility
 tolerances of 1e-12) and OSQP (ADMM at eps 1e-9 with polishing). Using two of
 them keeps an oracle's own inaccuracy from being mistaken for a table error.
+
+The iterative solvers' answers are never taken as they come: on the attitude
+mpQPs of the seed controllers even Clarabel's "Solved" points are up to 5e-3
+from the optimiser (and its "AlmostSolved" ones as far), so every Clarabel and
+OSQP answer goes through the KKT-verified active-set refinement of
+:func:`mpt.refine.refine`; an answer that does not pass is no verdict
+(``solved=False``), never a wrong optimiser.
 """
 
 from __future__ import annotations
@@ -14,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mpt.problem import MPQP
+from mpt.refine import refine
 
 ORACLES = ("daqp", "clarabel", "osqp")
 _INF = 1e30
@@ -126,10 +134,10 @@ class QPOracle:
             b = p.w + p.S @ theta
             sol = clarabel.DefaultSolver(P, q, A, b, cones, settings).solve()
             status = str(sol.status)
-            ok = status in ("Solved", "AlmostSolved")
-            z = np.asarray(sol.x, dtype=float) if ok else np.full(p.n_z, np.nan)
-            lam = np.asarray(sol.z, dtype=float) if ok else np.full(p.n_constraints, np.nan)
-            return QPSolution(z, np.maximum(lam, 0.0), ok, status in ("PrimalInfeasible", "AlmostPrimalInfeasible"))
+            if status not in ("Solved", "AlmostSolved"):
+                infeasible = status in ("PrimalInfeasible", "AlmostPrimalInfeasible")
+                return QPSolution(np.full(p.n_z, np.nan), np.full(p.n_constraints, np.nan), False, infeasible)
+            return _verified(p.H, q, p.G, b, np.asarray(sol.x, dtype=float), np.asarray(sol.z, dtype=float))
 
         return solve
 
@@ -150,10 +158,19 @@ class QPOracle:
 
         def solve(theta: np.ndarray) -> QPSolution:
             solver.update(q=p.f + p.F @ theta, u=p.w + p.S @ theta)
-            res = solver.solve()
-            ok = res.info.status_val in (1, 2)  # solved, solved inaccurate
-            z = np.asarray(res.x, dtype=float) if ok else np.full(p.n_z, np.nan)
-            lam = np.asarray(res.y, dtype=float) if ok else np.full(p.n_constraints, np.nan)
-            return QPSolution(z, np.maximum(lam, 0.0), ok, res.info.status_val in (-3, 3))  # (inaccurate) infeasible
+            res = solver.solve(raise_error=False)
+            if res.info.status_val not in (1, 2):  # solved, solved inaccurate
+                infeasible = res.info.status_val in (-3, 3)  # (inaccurate) infeasible
+                return QPSolution(np.full(p.n_z, np.nan), np.full(p.n_constraints, np.nan), False, infeasible)
+            b = p.w + p.S @ theta
+            return _verified(p.H, p.f + p.F @ theta, p.G, b, np.asarray(res.x, dtype=float), np.asarray(res.y, dtype=float))
 
         return solve
+
+
+def _verified(H, q, G, b, z0: np.ndarray, lam0: np.ndarray) -> QPSolution:
+    """The KKT-verified refinement of an iterative solver's answer, or no verdict."""
+    z = refine(H, q, G, b, z0)
+    if z is None:
+        return QPSolution(np.full(z0.shape, np.nan), np.full(lam0.shape, np.nan), False)
+    return QPSolution(z, np.maximum(lam0, 0.0), True)

@@ -12,7 +12,7 @@ from enum import IntEnum
 
 import numpy as np
 
-from uqh_empc._refine import refine
+from mpt.refine import refine
 from uqh_empc.config import Config
 from uqh_empc.mpc import condense
 
@@ -40,7 +40,7 @@ class OsqpSettings:
         When OSQP's polishing fails (at points where the active rows are linearly
         dependent, which the condensed MPC QPs have in full-dimensional sets), refine the
         ADMM solution by an active-set solve that tolerates dependent rows and accept it
-        only if it passes the KKT conditions (:mod:`uqh_empc._refine`).
+        only if it passes the KKT conditions (:mod:`mpt.refine`).
     """
 
     eps_abs: float = 1e-9

@@ -51,9 +51,8 @@ class Oracle:
     method : {"osqp", "clarabel", "daqp"}
         ``osqp``: :class:`uqh_empc.online.OnlineMPC` (eps 1e-9, polishing, the KKT-verified
         refinement where polishing fails); ``daqp``, ``clarabel``: :class:`mpt.oracle.QPOracle`
-        on ``problem``. Clarabel's interior-point solutions are never exactly on the active
-        set, so they are refined by the same KKT-verified active-set solve
-        (:func:`uqh_empc._refine.refine`) where it passes.
+        on ``problem`` (whose Clarabel answers are KKT-verified active-set refinements,
+        :func:`mpt.refine.refine`; unverified answers are no verdict).
 
     Attributes
     ----------
@@ -84,17 +83,7 @@ class Oracle:
             sol = self._online.solve(theta)
             return np.array(sol.z) if sol.status == OnlineStatus.SOLVED else None
         sol = self._qp.solve(theta)
-        if not sol.solved:
-            return None
-        z = np.array(sol.z)
-        if self.method == "clarabel":
-            from uqh_empc._refine import refine
-
-            p = self.problem
-            better = refine(p.H, p.f + p.F @ theta, p.G, p.w + p.S @ theta, z)
-            if better is not None:
-                z = better
-        return z
+        return np.array(sol.z) if sol.solved else None
 
 
 # ------------------------------------------------------------------------------------------
