@@ -55,6 +55,7 @@ import time
 import warnings
 import zlib
 from collections.abc import Callable, Iterator
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -218,7 +219,7 @@ def warm_up_mpt() -> None:
 PROGRESS_EVERY_S = 10.0  # spacing of the recorded (time, regions, explored, pending) samples of a solve
 
 
-def run_mpt(problem: mpt.MPQP, time_limit: float) -> tuple[dict, mpt.Partition]:
+def run_mpt(problem: mpt.MPQP, time_limit: float, executor=None) -> tuple[dict, mpt.Partition]:
     trace: list[list[float]] = []
 
     def progress(regions: int, explored: int, pending: int, elapsed: float) -> None:
@@ -227,7 +228,7 @@ def run_mpt(problem: mpt.MPQP, time_limit: float) -> tuple[dict, mpt.Partition]:
 
     def solve() -> mpt.Partition:
         trace.clear()
-        return mpt.solve_mpqp(problem, settings)
+        return mpt.solve_mpqp(problem, settings, executor=executor)
 
     settings = mpt.SolverSettings(time_limit=time_limit, progress=progress)
     seconds, times, partition = timed_median(solve)
@@ -657,9 +658,10 @@ def environment() -> dict:
 
 
 # ----------------------------------------------------------------------------- main
-def run_case(case: Case, args: argparse.Namespace, algorithms: list[str]) -> list[dict]:
+def run_case(case: Case, args: argparse.Namespace, algorithms: list[str], executor=None) -> list[dict]:
     p = case.problem
-    mpt_res, partition = run_mpt(p, args.mpt_time_limit)
+    mpt_res, partition = run_mpt(p, args.mpt_time_limit, executor)
+    mpt_res["jobs"] = args.mpt_jobs
     points = sample_points(case, args.n_check)
     z_mpt = partition.evaluate(points)
     z_qp = online_qp(p, points)
@@ -698,6 +700,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     ap.add_argument("--problems", default="di,hard-axes,random",
                     help=f"comma-separated families from {sorted(FAMILIES)} or 'all' (default: %(default)s)")
     ap.add_argument("--mpt-time-limit", type=float, default=100.0, help="mpt time limit per problem, s (default 100)")
+    ap.add_argument("--mpt-jobs", type=int, default=1,
+                    help="worker processes of mpt's exploration (a process pool as solve_mpqp's executor; default 1: none)")
     ap.add_argument("--ppopt-time-limit", type=float, default=100.0, help="PPOPT time limit per problem, s (default 100)")
     ap.add_argument("--ppopt-algorithm", default="combinatorial_graph",
                     help="PPOPT mpqp_algorithm name(s), comma-separated (default: %(default)s)")
@@ -721,6 +725,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     unknown = sorted(set(names) - set(FAMILIES))
     if unknown:
         ap.error(f"unknown problem families {unknown}; choose from {sorted(FAMILIES)} or 'all'")
+    if args.mpt_jobs < 1:
+        ap.error(f"--mpt-jobs must be >= 1; got {args.mpt_jobs}")
     args.families = names
     return args
 
@@ -766,15 +772,17 @@ def main(argv: list[str] | None = None) -> int:
     t_start = time.perf_counter()
     warm_up_mpt()
     rows: list[dict] = []
-    for family in args.families:
-        for case in FAMILIES[family](args):
-            if args.names and not any(key in case.name for key in args.names.split(",")):
-                continue
-            for row in run_case(case, args, algorithms):
-                rows.append(row)
-                print(progress_line(row), flush=True)
-            env["wall_time"] = time.perf_counter() - t_start
-            write_json(args.out, env, rows)  # after every problem, so a long run that is stopped keeps its results
+    with contextlib.ExitStack() as stack:
+        executor = stack.enter_context(ProcessPoolExecutor(args.mpt_jobs)) if args.mpt_jobs > 1 else None
+        for family in args.families:
+            for case in FAMILIES[family](args):
+                if args.names and not any(key in case.name for key in args.names.split(",")):
+                    continue
+                for row in run_case(case, args, algorithms, executor):
+                    rows.append(row)
+                    print(progress_line(row), flush=True)
+                env["wall_time"] = time.perf_counter() - t_start
+                write_json(args.out, env, rows)  # after every problem, so a long run that is stopped keeps its results
     totals = family_totals(rows)
     tables = markdown_table(rows) + "\n\n" + totals_table(totals)
     print("\n" + tables + f"\n\nwall time of the run: {env['wall_time']:.1f} s")

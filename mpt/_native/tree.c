@@ -42,6 +42,42 @@ static int gather_rows(int n, const double *hp, const long long *off, const int 
     return q;
 }
 
+/* Which sides of the hyperplane h'x = hb does the polytope {A x <= b} (q rows) reach, p inside it?
+ * Returns flags (1: left, 2: right).  An LP towards +h unless p is already clearly right, towards -h
+ * unless clearly left; it runs on past the crossing (up to `reach`) so the point found is well inside
+ * that side: pl / pr (initialised to p) receive the points found on the left / right. */
+static int classify_polytope(int n, int q, const double *A, const double *b, const double *h, double hb,
+                             const double *p, double tol, double reach, int max_iter, double *c, double *x,
+                             double *pl, double *pr, double *lpw, int *iwork, long long *stats) {
+    double sp = tdot(h, p, n) - hb;
+    int flags = 0;
+    if (sp < -tol) flags |= 1;
+    if (sp > tol) flags |= 2;
+    for (int k = 0; k < n; ++k) pl[k] = pr[k] = p[k];
+    for (int dir = 0; dir < 2; ++dir) {
+        double sg = dir == 0 ? 1.0 : -1.0;
+        if ((dir == 0 && (flags & 2)) || (dir == 1 && (flags & 1))) continue;
+        for (int k = 0; k < n; ++k) {
+            c[k] = sg * h[k];
+            x[k] = p[k];
+        }
+        double obj;
+        int iters;
+        int st = lp_maximise(q, n, A, b, c, 0, x, sg * hb + reach, max_iter, &obj, &iters, lpw, iwork);
+        stats[STAT_LP] += 1;
+        stats[STAT_LP_ITER] += iters;
+        if (st == LP_MAXITER) stats[STAT_LP_FAIL] += 1;
+        if (st == LP_UNBOUNDED || st == LP_MAXITER || obj > sg * hb + tol) {
+            flags |= dir == 0 ? 2 : 1;
+            if (st != LP_MAXITER) {
+                double *dst = dir == 0 ? pr : pl;
+                for (int k = 0; k < n; ++k) dst[k] = x[k];
+            }
+        }
+    }
+    return flags;
+}
+
 void mpt_tree_classify(int n, const double *hp, const long long *off, const int *refs, int nc, const double *cell,
                        const double *h, int nreg, const int *reg, const double *pts, double tol, double reach,
                        int max_iter, int *side, double *wl, double *wr, double *dwork, int *iwork, long long *stats) {
@@ -60,34 +96,7 @@ void mpt_tree_classify(int n, const double *hp, const long long *off, const int 
         const double *p = pts + (size_t)i * n;
         double *pl = wl + (size_t)i * n, *pr = wr + (size_t)i * n;
         int q = gather_rows(n, hp, off, refs, reg[i], nc, cell, A, b);
-        double sp = tdot(h, p, n) - hb;
-        int flags = 0;
-        if (sp < -tol) flags |= 1;
-        if (sp > tol) flags |= 2;
-        for (int k = 0; k < n; ++k) pl[k] = pr[k] = p[k];
-        /* test +h unless p is already clearly right, -h unless clearly left */
-        for (int dir = 0; dir < 2; ++dir) {
-            double sg = dir == 0 ? 1.0 : -1.0;
-            if ((dir == 0 && (flags & 2)) || (dir == 1 && (flags & 1))) continue;
-            for (int k = 0; k < n; ++k) {
-                c[k] = sg * h[k];
-                x[k] = p[k];
-            }
-            double obj;
-            int iters;
-            /* run on past the crossing (up to `reach`) so the point found is well inside that side */
-            int st = lp_maximise(q, n, A, b, c, 0, x, sg * hb + reach, max_iter, &obj, &iters, lpw, iwork);
-            stats[STAT_LP] += 1;
-            stats[STAT_LP_ITER] += iters;
-            if (st == LP_MAXITER) stats[STAT_LP_FAIL] += 1;
-            if (st == LP_UNBOUNDED || st == LP_MAXITER || obj > sg * hb + tol) {
-                flags |= dir == 0 ? 2 : 1;
-                if (st != LP_MAXITER) {
-                    double *dst = dir == 0 ? pr : pl;
-                    for (int k = 0; k < n; ++k) dst[k] = x[k];
-                }
-            }
-        }
+        int flags = classify_polytope(n, q, A, b, h, hb, p, tol, reach, max_iter, c, x, pl, pr, lpw, iwork, stats);
         side[i] = flags;
     }
 }
@@ -434,32 +443,8 @@ int mpt_build_tree(int n, int H, const double *hp, int N, const long long *off, 
                     for (int cc = 0; cc < n; ++cc) A[(size_t)q * n + cc] = cellA[(size_t)j * n + cc];
                     b[q] = cellb[j];
                 }
-                double sp = tdot(row, p, n) - row[n];
-                int flags = 0;
-                if (sp < -tol) flags |= 1;
-                if (sp > tol) flags |= 2;
-                for (int cc = 0; cc < n; ++cc) pl[cc] = pr[cc] = p[cc];
-                for (int dir = 0; dir < 2; ++dir) {
-                    double sg = dir == 0 ? 1.0 : -1.0;
-                    if ((dir == 0 && (flags & 2)) || (dir == 1 && (flags & 1))) continue;
-                    for (int cc = 0; cc < n; ++cc) {
-                        cvec[cc] = sg * row[cc];
-                        x[cc] = p[cc];
-                    }
-                    double obj;
-                    int iters;
-                    int st = lp_maximise(q, n, A, b, cvec, 0, x, sg * row[n] + reach, max_lp_iter, &obj, &iters, lpw, lpi);
-                    stats[STAT_LP] += 1;
-                    stats[STAT_LP_ITER] += iters;
-                    if (st == LP_MAXITER) stats[STAT_LP_FAIL] += 1;
-                    if (st == LP_UNBOUNDED || st == LP_MAXITER || obj > sg * row[n] + tol) {
-                        flags |= dir == 0 ? 2 : 1;
-                        if (st != LP_MAXITER) {
-                            double *dst = dir == 0 ? pr : pl;
-                            for (int cc = 0; cc < n; ++cc) dst[cc] = x[cc];
-                        }
-                    }
-                }
+                int flags = classify_polytope(n, q, A, b, row, row[n], p, tol, reach, max_lp_iter, cvec, x, pl, pr,
+                                              lpw, lpi, stats);
                 selL[i] = (flags & 1) != 0;
                 selR[i] = (flags & 2) != 0;
                 nL += selL[i];
