@@ -69,7 +69,7 @@ def _loads(path: Path, config: Config) -> bool:
 def tables_for(config: Config, jobs: int | None = None) -> Path:
     """A loadable table set of ``config``: built into the cache on first use."""
     import fcntl
-    from concurrent.futures import ProcessPoolExecutor
+    from uqh_empc.workers import worker_pool
 
     from uqh_empc.build import BuildSettings, build_table_set
 
@@ -84,7 +84,7 @@ def tables_for(config: Config, jobs: int | None = None) -> Path:
         jobs = jobs or min(2, os.cpu_count() or 1)
         settings = BuildSettings(check_samples=2000)
         if jobs > 1:
-            with ProcessPoolExecutor(max_workers=jobs) as pool:
+            with worker_pool(jobs) as pool:
                 build_table_set(config, target, settings, executor=pool)
         else:
             build_table_set(config, target, settings)
@@ -94,7 +94,7 @@ def tables_for(config: Config, jobs: int | None = None) -> Path:
 def _complete_repo_tables(config: Config) -> bool:
     """Build the data files missing from the committed ``tables/seed`` (checked against its manifest)."""
     import fcntl
-    from concurrent.futures import ProcessPoolExecutor
+    from uqh_empc.workers import worker_pool
 
     from uqh_empc.build import BuildError, complete_table_set, missing_controllers
     from uqh_empc.runtime.tables import TableError
@@ -111,7 +111,7 @@ def _complete_repo_tables(config: Config) -> bool:
             if todo:
                 jobs = min(2, os.cpu_count() or 1, len(todo))
                 if jobs > 1:
-                    with ProcessPoolExecutor(max_workers=jobs) as pool:
+                    with worker_pool(jobs) as pool:
                         complete_table_set(config, REPO_TABLES, executor=pool)
                 else:
                     complete_table_set(config, REPO_TABLES)

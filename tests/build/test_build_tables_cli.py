@@ -141,6 +141,24 @@ def test_refuses_a_directory_with_other_content_unless_forced(small_set, tmp_pat
     assert (target / "notes.txt").read_text() == "mine"
 
 
+def _processes_mentioning(text: str) -> list[int]:
+    """Live (not zombie) processes whose command line contains ``text`` (Linux /proc; none elsewhere)."""
+    found = []
+    if not Path("/proc/self/cmdline").exists():
+        return found
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            cmdline = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+            state = (entry / "stat").read_text().rsplit(")", 1)[1].split()[0]
+        except OSError:
+            continue
+        if text in cmdline and state != "Z":
+            found.append(int(entry.name))
+    return found
+
+
 def test_a_killed_build_leaves_the_previous_set_intact(small_set, tmp_path):
     out, _ = small_set
     target = _copy_set(out, tmp_path / "kept")
@@ -152,6 +170,11 @@ def test_a_killed_build_leaves_the_previous_set_intact(small_set, tmp_path):
     os.kill(proc.pid, signal.SIGTERM)
     proc.wait(timeout=60)
     assert files_of(target) == before  # the old set, whole
+    # its pool workers do not outlive it (they used to wait on their task pipe forever); Linux /proc
+    deadline = time.monotonic() + 10.0
+    while _processes_mentioning(str(target)) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert not _processes_mentioning(str(target))
     load_tables(target)
     leftovers = [p.name for p in target.parent.iterdir() if p.name not in ("kept",)]
     for name in leftovers:  # a temporary sibling may stay, but it never loads

@@ -7,6 +7,7 @@ import contextlib
 import os
 import sys
 from collections.abc import Iterator
+from pathlib import Path
 
 EXIT_OK = 0
 EXIT_FAILED = 1
@@ -29,6 +30,32 @@ def integer_arg(flag: str, text: str, minimum: int) -> int:
     if value < minimum:
         raise UserError(f"{flag} must be an integer >= {minimum}; got {text!r}")
     return value
+
+
+def check_writable_parent(flag: str, path: str | os.PathLike) -> None:
+    """Refuse (:class:`UserError`) an output ``path`` whose directory cannot be created or written.
+
+    The nearest existing ancestor of ``path`` must be a writable directory, so that a long
+    computation is not run only to fail when its result is written.
+    """
+    ancestor = Path(path).absolute().parent
+    try:
+        while not ancestor.exists() and ancestor != ancestor.parent:
+            ancestor = ancestor.parent
+        is_dir = ancestor.is_dir()
+    except OSError as exc:  # e.g. a directory on the way that may not be searched
+        raise UserError(f"{flag} {path}: cannot write ({exc.strerror or exc})") from None
+    if not is_dir:
+        raise UserError(f"{flag} {path}: cannot write ({ancestor} is not a directory)")
+    if not os.access(ancestor, os.W_OK | os.X_OK):
+        raise UserError(f"{flag} {path}: cannot write ({ancestor} is not writable)")
+
+
+def check_output_file(flag: str, path: str | os.PathLike) -> None:
+    """Refuse (:class:`UserError`) an output file ``path`` that is a directory or cannot be created."""
+    check_writable_parent(flag, path)
+    if Path(path).is_dir():
+        raise UserError(f"{flag} {path}: is a directory, not a file")
 
 
 class Parser(argparse.ArgumentParser):

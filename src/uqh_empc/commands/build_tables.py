@@ -6,10 +6,12 @@ import argparse
 import os
 import sys
 import time
-from concurrent.futures import Executor, ProcessPoolExecutor
+import tomllib
+from concurrent.futures import Executor
 from pathlib import Path
 
-from uqh_empc.commands._common import integer_arg, DEFAULT_TABLES, EXIT_FAILED, EXIT_OK, UserError, quiet_stdout
+from uqh_empc.commands._common import check_writable_parent, integer_arg, DEFAULT_TABLES, EXIT_FAILED, EXIT_OK, UserError, quiet_stdout
+from uqh_empc.workers import worker_pool
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -37,7 +39,10 @@ def _load_config(path: str | None):
     if path is None:
         return seed_config()
     try:
-        return load_config(path)
+        config = load_config(path)
+        if not tomllib.loads(Path(path).read_text(encoding="utf-8")):  # read and parsed by load_config already
+            raise UserError(f"--config {path}: the file sets no keys (empty); omit --config to build the seed configuration")
+        return config
     except ConfigError as exc:
         raise UserError(str(exc)) from None
     except OSError as exc:
@@ -49,7 +54,7 @@ def _executor(kind: str, jobs: int) -> tuple[Executor | None, object | None]:
     if kind == "local":
         if jobs <= 1:
             return None, None
-        pool = ProcessPoolExecutor(max_workers=jobs)
+        pool = worker_pool(jobs)
         return pool, pool
     if kind.startswith("dask://"):
         address = kind[len("dask://") :]
@@ -121,6 +126,7 @@ def run(args: argparse.Namespace) -> int:
         if args.force:
             raise UserError("--complete and --force exclude each other (--force rebuilds the whole set)")
         return _complete(config, out, jobs, args.executor)
+    check_writable_parent("--out", out)  # the set is assembled beside it: fail now, not after the build
     try:
         check_output_directory(out, config.to_dict(), args.force)
     except OutputDirectoryError as exc:

@@ -7,7 +7,7 @@ import json
 import sys
 from pathlib import Path
 
-from uqh_empc.commands._common import DEFAULT_TABLES, EXIT_FAILED, EXIT_OK, UserError, quiet_stdout
+from uqh_empc.commands._common import DEFAULT_TABLES, EXIT_FAILED, EXIT_OK, UserError, check_output_file, quiet_stdout
 
 ALL_SEEDS = (0, 1, 2, 3, 4)
 """Seeds of ``simulate --all``."""
@@ -105,6 +105,9 @@ def run(args: argparse.Namespace) -> int:
     seeds = list(ALL_SEEDS) if args.all else [_seed(args.seed)]
     if args.all and args.seed != "0":
         raise UserError("--seed cannot be combined with --all (it runs seeds 0-4)")
+    for flag, target in (("--csv", args.csv), ("--plot", args.plot)):
+        if target is not None:
+            check_output_file(flag, target)
     kind, tables = _controller(args)
     runs = [(name, seed) for name in names for seed in seeds]
     progress = None
@@ -122,11 +125,19 @@ def run(args: argparse.Namespace) -> int:
         if args.csv:
             from uqh_empc.sim.result import write_csv
 
-            write_csv(result, args.csv)
+            try:
+                write_csv(result, args.csv)
+            except OSError as exc:
+                raise UserError(f"--csv {args.csv}: cannot write ({exc.strerror or exc})") from None
         if args.plot:
             from uqh_empc.plots import plot_result
 
-            plot_result(result, args.plot)
+            try:
+                plot_result(result, args.plot)
+            except OSError as exc:
+                raise UserError(f"--plot {args.plot}: cannot write ({exc.strerror or exc})") from None
+            except ValueError as exc:  # matplotlib: an unknown file format
+                raise UserError(f"--plot {args.plot}: {exc}") from None
     if progress is not None:
         progress.close()
     passed = all(m.passed for m in all_metrics)

@@ -356,7 +356,9 @@ class Controller:
         -------
         Command
             ``U`` is finite in every case; on a non-finite measurement it is the last
-            realised input and ``status`` is ``NON_FINITE``.
+            realised input and ``status`` is ``NON_FINITE``. A finite measurement so large
+            that the estimate overflows is handled the same way, and the filters start
+            again at the next measurement.
         """
         if not isinstance(measurement, Measurement):
             raise TypeError(f"measurement must be a Measurement; got {type(measurement).__name__}")
@@ -366,6 +368,8 @@ class Controller:
         self._measurement_update(measurement)
         x = self._att_kf.state
         z_hat = self._alt_kf.state
+        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(z_hat))):  # a huge measurement overflowed them
+            return self._hold(Status.NON_FINITE)
         estimate = Estimate(attitude=x[:6], d_attitude=x[6:], altitude=z_hat, iota=self._iota)
         cfg = self._config
         p = cfg.params
@@ -484,8 +488,12 @@ class Controller:
         return _LoopResult(u=u, status=status, theta=theta, clipped=clipped, region=int(region), eps=float(eps))
 
     def _hold(self, status: Status) -> Command:
-        """Hold the last realised input (a non-finite measurement or an unusable command)."""
+        """Hold the last realised input (a non-finite measurement or estimate, or an unusable command)."""
         U = self._U_last.copy()
+        if self._att_kf.initialized and not (np.all(np.isfinite(self._att_kf.state))
+                                             and np.all(np.isfinite(self._alt_kf.state))):
+            # an estimate overflowed (finite but huge measurements): restart both filters at the next measurement
+            self._att_kf.initialized = self._alt_kf.initialized = False
         if self._att_kf.initialized:
             x = self._att_kf.state
             estimate = Estimate(attitude=x[:6], d_attitude=x[6:], altitude=self._alt_kf.state, iota=self._iota)

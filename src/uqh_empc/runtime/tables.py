@@ -9,6 +9,7 @@ bounds or walk forever. See ``docs/table-format.md``.
 from __future__ import annotations
 
 import hashlib
+import io
 import json
 import zipfile
 from dataclasses import dataclass
@@ -41,6 +42,14 @@ def _dot(rows: np.ndarray, t: np.ndarray) -> np.ndarray:
     for i in range(1, rows.shape[1]):
         s = s + rows[:, i] * t[:, i]
     return s
+
+
+def _real_array(theta: Any) -> np.ndarray:
+    """``theta`` as a float64 array; a :class:`TypeError` naming ``theta`` if it holds no real numbers."""
+    try:
+        return np.asarray(theta, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise TypeError(f"theta must be an array of real numbers; got {type(theta).__name__} ({exc})") from None
 
 
 class TableError(ValueError):
@@ -298,7 +307,7 @@ class ControllerTable:
 
         Returns an :class:`Evaluation` (batched even for one parameter).
         """
-        theta = np.asarray(theta, dtype=np.float64)
+        theta = _real_array(theta)
         batch = theta.reshape(1, -1) if theta.ndim == 1 else theta
         if batch.ndim != 2 or batch.shape[1] != self.n_theta:
             raise ValueError(f"theta must have shape ({self.n_theta},) or (N, {self.n_theta}); got {theta.shape}")
@@ -331,7 +340,7 @@ class ControllerTable:
 
             native = native_module.evaluator(self)
             object.__setattr__(self, "_native", native)
-        theta = np.asarray(theta, dtype=np.float64)
+        theta = _real_array(theta)
         if native is not None and theta.shape == native.shape:
             du0, status, law = native(theta)
             return du0, _STATUS[status], law
@@ -390,7 +399,9 @@ class TableSet:
         return self._config
 
     def controller(self, loop: str, mode: int) -> ControllerTable:
-        """The table of one controller; ``KeyError`` naming it if absent."""
+        """The table of one controller; ``KeyError`` naming it if absent, ``TypeError`` if ``mode`` is no integer."""
+        if isinstance(mode, bool) or not isinstance(mode, (int, np.integer)):
+            raise TypeError(f"mode must be an integer; got {mode!r}")
         try:
             return self._controllers[(loop, int(mode))]
         except KeyError:
@@ -419,7 +430,7 @@ class TableSet:
         the status codes. One parameter goes through the C runtime when available (see
         :meth:`ControllerTable.evaluate_one`); a batch through the vectorised numpy walk.
         """
-        theta = np.asarray(theta, dtype=np.float64)
+        theta = _real_array(theta)
         table = self._controllers.get((loop, mode)) or self.controller(loop, mode)
         if theta.ndim == 1:
             return table.evaluate_one(theta)[0]
@@ -448,10 +459,16 @@ def read_manifest(path: Path) -> dict[str, Any]:
         raise TableError(f"{file}: missing (not a table set, or an interrupted build)") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise TableError(f"{file}: unreadable ({exc})") from None
+
+    def no_constant(name: str):
+        raise TableError(f"{file}: not valid JSON ({name} is not a JSON number)")
+
     try:
-        manifest = json.loads(text)
+        manifest = json.loads(text, parse_constant=no_constant)
     except json.JSONDecodeError as exc:
         raise TableError(f"{file}: not valid JSON ({exc})") from None
+    except RecursionError:
+        raise TableError(f"{file}: not valid JSON (nested too deeply)") from None
     if not isinstance(manifest, dict):
         raise TableError(f"{file}: the manifest must be a JSON object")
     if manifest.get("schema") != fmt.SCHEMA:
@@ -463,7 +480,43 @@ def read_manifest(path: Path) -> dict[str, Any]:
         raise TableError(f"{file}: checksum mismatch (the manifest was modified)")
     if text != fmt.json_text(manifest):
         raise TableError(f"{file}: not in the canonical form the builder writes (the file was edited)")
+    _check_entries(file, manifest["controllers"])
     return manifest
+
+
+_COUNTS = ("regions", "joint_laws", "tree_nodes", "depth_max", "list_length_max", "worst_case_tests")
+"""The integer ``counts`` of a controller entry that the tools read (``laws`` is a list of integers)."""
+
+
+def _count(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool) and value >= 0
+
+
+def _check_entries(file: Path, entries: Any) -> None:
+    """Check the types of the manifest's controller entries (what every reader of a manifest relies on)."""
+    if not isinstance(entries, list) or not entries:
+        raise TableError(f"{file}: controllers must be a non-empty list")
+    seen = set()
+    for i, entry in enumerate(entries):
+        if not isinstance(entry, dict) or not all(k in entry for k in ("loop", "mode", "file", "bytes", "sha256")):
+            raise TableError(f"{file}: controllers[{i}] lacks loop/mode/file/bytes/sha256")
+        loop, mode = entry["loop"], entry["mode"]
+        if (
+            not isinstance(loop, str) or loop not in fmt.LOOPS or not _count(mode)
+            or entry["file"] != fmt.data_file_name(loop, mode)
+        ):  # fmt: skip
+            raise TableError(f"{file}: controllers[{i}] has an invalid loop, mode or file name")
+        if not _count(entry["bytes"]) or not isinstance(entry["sha256"], str):
+            raise TableError(f"{file}: controllers[{i}] needs an integer bytes and a string sha256")
+        counts = entry.get("counts")
+        if (
+            not isinstance(counts, dict) or not all(_count(counts.get(k)) for k in _COUNTS)
+            or not isinstance(counts.get("laws"), list) or not all(_count(n) for n in counts["laws"])
+        ):  # fmt: skip
+            raise TableError(f"{file}: controllers[{i}].counts must hold the integer counts {', '.join(('laws',) + _COUNTS)}")
+        if (loop, mode) in seen:
+            raise TableError(f"{file}: controller {loop}-{mode} listed twice")
+        seen.add((loop, mode))
 
 
 def _read_arrays(file: Path, expected_bytes: int, expected_sha: str) -> dict[str, np.ndarray]:
@@ -477,11 +530,23 @@ def _read_arrays(file: Path, expected_bytes: int, expected_sha: str) -> dict[str
         raise TableError(f"{file}: size {len(blob)} bytes does not match the manifest's {expected_bytes}")
     if hashlib.sha256(blob).hexdigest() != expected_sha:
         raise TableError(f"{file}: sha256 does not match the manifest (the file was modified or truncated)")
-    try:
-        with np.load(file, allow_pickle=False) as data:
+    try:  # the bytes whose sha256 was checked, not the file again
+        data = np.load(io.BytesIO(blob), allow_pickle=False)
+        if not isinstance(data, np.lib.npyio.NpzFile):
+            raise TableError(f"{file}: not an array archive (.npz)")
+        with data:
+            unknown = sorted(set(data.files) - set(fmt.ARRAYS))
+            if unknown:
+                raise TableError(f"{file}: entries {unknown} are not arrays of schema {fmt.SCHEMA}")
+            if len(set(data.files)) != len(data.files):
+                raise TableError(f"{file}: an array is stored twice")
+            if any(info.compress_type != zipfile.ZIP_STORED for info in data.zip.infolist()):
+                raise TableError(f"{file}: compressed entries (the format stores them uncompressed)")
             return {name: np.array(data[name]) for name in data.files}
-    except (OSError, ValueError, KeyError, zipfile.BadZipFile, EOFError) as exc:
-        raise TableError(f"{file}: not a readable array archive ({exc})") from None
+    except TableError:
+        raise
+    except Exception as exc:  # the zip and npy parsers raise many kinds on crafted bytes (and MemoryError)
+        raise TableError(f"{file}: not a readable array archive ({type(exc).__name__}: {exc})") from None
 
 
 def load_tables(path: str | Path) -> TableSet:
@@ -500,19 +565,9 @@ def load_tables(path: str | Path) -> TableSet:
         if not isinstance(value, float) or not 0 <= value < 1e-3:
             raise TableError(f"{path / fmt.MANIFEST}: runtime.{key} must be a small non-negative float")
     controllers: dict[tuple[str, int], ControllerTable] = {}
-    if not isinstance(manifest["controllers"], list) or not manifest["controllers"]:
-        raise TableError(f"{path / fmt.MANIFEST}: controllers must be a non-empty list")
-    for i, entry in enumerate(manifest["controllers"]):
-        try:
-            loop, mode, name = entry["loop"], entry["mode"], entry["file"]
-            nbytes, sha = entry["bytes"], entry["sha256"]
-        except (KeyError, TypeError):
-            raise TableError(f"{path / fmt.MANIFEST}: controllers[{i}] lacks loop/mode/file/bytes/sha256") from None
-        if loop not in fmt.LOOPS or not isinstance(mode, int) or name != fmt.data_file_name(loop, mode):
-            raise TableError(f"{path / fmt.MANIFEST}: controllers[{i}] has an invalid loop, mode or file name")
-        if (loop, mode) in controllers:
-            raise TableError(f"{path / fmt.MANIFEST}: controller {loop}-{mode} listed twice")
-        arrays = _read_arrays(path / name, int(nbytes), str(sha))
+    for entry in manifest["controllers"]:  # types checked by read_manifest
+        loop, mode, name = entry["loop"], entry["mode"], entry["file"]
+        arrays = _read_arrays(path / name, entry["bytes"], entry["sha256"])
         controllers[(loop, mode)] = ControllerTable(loop, mode, arrays, box_tol, str(path / name), list_tol)
     try:
         return TableSet(path, manifest, controllers)
