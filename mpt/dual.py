@@ -25,8 +25,9 @@ The dual-form recovery ``z = z_f + R^{-1} Q' W`` cancels when the unconstrained
 optimiser is much larger than the constrained one (nearly singular ``H``: on
 the CDC problem 23, ``|z_f| ~ 1e6`` against ``|z| ~ 10`` loses five digits).
 The stored laws of a full region are therefore re-solved from the primal KKT
-system (:func:`primal_laws`, one LU solve with ``n + 1`` right-hand sides);
-the kernel's laws only serve the region's half-spaces.
+system (:func:`primal_laws`: one LU factorisation, ``n + 1`` right-hand sides,
+mixed-precision iterative refinement); the kernel's laws only serve the
+region's half-spaces.
 """
 
 from __future__ import annotations
