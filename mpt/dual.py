@@ -47,8 +47,14 @@ from mpt.tolerances import Tolerances
 
 FLAG_MINIMAL = 1
 
+FLAG_PRIMAL_LAWS = 2
+
 REFINEMENT_STEPS = 2
-"""Mixed-precision refinement steps of :func:`primal_laws` (each gains ``-log10(cond eps)`` digits)."""
+"""Mixed-precision refinement steps of :func:`primal_laws` (each gains ``-log10(cond eps)`` digits);
+mirrors ``MPT_PRIMAL_REFINE_STEPS`` of the kernel, which the solver uses."""
+
+PRIMAL_LAWS = True
+"""Whether full regions store the primal KKT laws (:func:`primal_laws`) instead of the kernel's dual-form ones."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -141,16 +147,20 @@ def build_dual(problem: MPQP, normalization: Normalization, tolerances: Toleranc
     return DualForm(*arrays, incompatible=incompatible)
 
 
-def primal_laws(dual: DualForm, active: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray] | None:
+def primal_laws(
+    dual: DualForm, active: tuple[int, ...], steps: int = REFINEMENT_STEPS
+) -> tuple[np.ndarray, np.ndarray] | None:
     """The optimiser and multiplier laws of an active set from the primal KKT system.
 
     Solves ``[[H, G_A'], [G_A, 0]] [Z; Lambda] = [-C; E_A]`` by LU with partial
-    pivoting and :data:`REFINEMENT_STEPS` steps of mixed-precision iterative
-    refinement (residuals in ``numpy.longdouble``). Plain double LU leaves errors
-    of ``cond(KKT) eps |Z|`` in the coefficients, in no particular direction, so
-    a law with large cancelling coefficients (nearly singular ``H``) can be off by
+    pivoting and ``steps`` steps of mixed-precision iterative
+    refinement (residuals in ``long double``), in the native kernel
+    (``mpt_primal_laws``, the same code the solver runs on every full region when
+    :data:`PRIMAL_LAWS` is set). Plain double LU leaves errors of
+    ``cond(KKT) eps |Z|`` in the coefficients, in no particular direction, so a
+    law with large cancelling coefficients (nearly singular ``H``) can be off by
     1e-5 where it is evaluated; the refined law is the exact one rounded (where
-    ``longdouble`` is wider than double, as on x86-64 Linux; elsewhere the
+    ``long double`` is wider than double, as on x86-64 Linux; elsewhere the
     refinement is in fixed precision and the bound is ``cond eps`` again).
 
     Parameters
@@ -158,37 +168,58 @@ def primal_laws(dual: DualForm, active: tuple[int, ...]) -> tuple[np.ndarray, np
     dual : DualForm
     active : tuple of int
         The active rows (LICQ must hold, so the KKT matrix is nonsingular).
+    steps : int, optional
+        Refinement steps (default :data:`REFINEMENT_STEPS`, the solver's; 0 is plain LU).
 
     Returns
     -------
     (Z, Lambda) : ((n_z, n + 1) ndarray, (|A|, n + 1) ndarray), or None
-        ``None`` if the KKT matrix is numerically singular (the caller keeps the
-        kernel's laws).
+        ``None`` if an LU pivot is exactly zero (singular KKT matrix) or the
+        solution is not finite.
     """
-    from scipy.linalg import LinAlgWarning, lu_factor, lu_solve
+    if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or not 0 <= steps <= 8:
+        raise ValueError(f"steps must be an integer in [0, 8]; got {steps!r}")
+    lib = native.library()
+    nz, n1, k = dual.n_z, dual.n + 1, len(active)
+    idx = np.ascontiguousarray(active, dtype=np.intc)
+    if idx.size and (idx.min() < 0 or idx.max() >= dual.m):
+        raise ValueError(f"active must hold row indices in [0, {dual.m}); got {tuple(active)}")
+    problem = _native_problem(dual, Tolerances(), 1)
+    z = np.zeros((nz, n1))
+    lam = np.zeros((k, n1))
+    work = np.zeros(lib.mpt_primal_work_doubles(nz, k, dual.n))
+    iwork = np.zeros(nz + k + 1, dtype=np.intc)
+    status = lib.mpt_primal_laws(
+        problem, k, native.ptr(idx, native.ctypes.c_int), int(steps), native.ptr(z), native.ptr(lam),
+        native.ptr(work), native.ptr(iwork, native.ctypes.c_int),
+    )  # fmt: skip
+    return None if status != 0 else (z, lam)
 
-    nz, k = dual.n_z, len(active)
-    idx = list(active)
-    GA = dual.G[idx]
-    K = np.zeros((nz + k, nz + k))
-    K[:nz, :nz] = dual.H
-    K[:nz, nz:] = GA.T
-    K[nz:, :nz] = GA
-    rhs = np.vstack([-dual.C, dual.E[idx]])
-    with warnings.catch_warnings():
-        warnings.simplefilter("error", LinAlgWarning)
-        try:
-            lu = lu_factor(K, check_finite=False)
-        except (LinAlgWarning, ValueError, np.linalg.LinAlgError):
-            return None
-    sol = lu_solve(lu, rhs, check_finite=False)
-    K_wide, rhs_wide = K.astype(np.longdouble), rhs.astype(np.longdouble)
-    for _ in range(REFINEMENT_STEPS):
-        residual = (rhs_wide - K_wide @ sol.astype(np.longdouble)).astype(np.float64)
-        sol = sol + lu_solve(lu, residual, check_finite=False)
-    if not np.all(np.isfinite(sol)):
-        return None
-    return sol[:nz], sol[nz:]
+
+def _native_problem(dual: DualForm, tolerances: Tolerances, max_lp_iterations: int) -> native.Problem:
+    """The kernel's view of ``dual`` (pointers into its arrays: keep ``dual`` alive while it is used)."""
+    return native.Problem(
+        m=dual.m,
+        n=dual.n,
+        nz=dual.n_z,
+        M=native.ptr(dual.M),
+        Mnorm=native.ptr(dual.Mnorm),
+        D=native.ptr(dual.D),
+        Rinv=native.ptr(dual.Rinv),
+        Zf=native.ptr(dual.Zf),
+        dnorm=native.ptr(dual.dnorm),
+        H=native.ptr(dual.H),
+        G=native.ptr(dual.G),
+        C=native.ptr(dual.C),
+        E=native.ptr(dual.E),
+        tol_zero=tolerances.zero_row,
+        tol_licq=tolerances.licq_pivot,
+        tol_radius=tolerances.min_radius,
+        tol_feas=tolerances.feasibility,
+        tol_red=tolerances.redundancy,
+        tol_dup=tolerances.hyperplane,
+        max_lp_iter=max_lp_iterations,
+    )
 
 
 def _incompatible_pairs(M: np.ndarray, Mnorm: np.ndarray, tolerances: Tolerances) -> tuple[int, ...]:
@@ -259,24 +290,7 @@ class Evaluator:
         self.dual = dual
         self._lib = native.library()
         m, n, nz = dual.m, dual.n, dual.n_z
-        self._problem = native.Problem(
-            m=m,
-            n=n,
-            nz=nz,
-            M=native.ptr(dual.M),
-            Mnorm=native.ptr(dual.Mnorm),
-            D=native.ptr(dual.D),
-            Rinv=native.ptr(dual.Rinv),
-            Zf=native.ptr(dual.Zf),
-            dnorm=native.ptr(dual.dnorm),
-            tol_zero=tolerances.zero_row,
-            tol_licq=tolerances.licq_pivot,
-            tol_radius=tolerances.min_radius,
-            tol_feas=tolerances.feasibility,
-            tol_red=tolerances.redundancy,
-            tol_dup=tolerances.hyperplane,
-            max_lp_iter=max_lp_iterations,
-        )
+        self._problem = _native_problem(dual, tolerances, max_lp_iterations)
         self._dwork = np.zeros(self._lib.mpt_work_doubles(m, n, nz))
         self._iwork = np.zeros(self._lib.mpt_work_ints(m, n, nz), dtype=np.intc)
 
@@ -303,7 +317,7 @@ class Evaluator:
         stats = np.zeros(4, dtype=np.longlong)
         self._lib.mpt_evaluate_batch(
             self._problem, c, native.ptr(offsets, native.ctypes.c_int), native.ptr(indices, native.ctypes.c_int),
-            FLAG_MINIMAL if minimal else 0,
+            (FLAG_MINIMAL if minimal else 0) | (FLAG_PRIMAL_LAWS if PRIMAL_LAWS else 0),
             native.ptr(status, native.ctypes.c_int), native.ptr(centres), native.ptr(radii),
             native.ptr(n_rows, native.ctypes.c_int), native.ptr(row_ids, native.ctypes.c_int), native.ptr(rows),
             native.ptr(witness), native.ptr(lams), native.ptr(zs), native.ptr(n_aux, native.ctypes.c_int), native.ptr(aux, native.ctypes.c_int),
@@ -321,12 +335,8 @@ class Evaluator:
             out_rows[i] = rows[i, :q].copy()
             out_wit[i] = witness[i, :q].copy()
             out_ids[i] = row_ids[i, :q].copy()
-            refined = primal_laws(dual, active_sets[i])
-            if refined is None:
-                out_lams[i] = lams[i, :k].copy()
-                out_laws[i] = zs[i].copy()
-            else:
-                out_laws[i], out_lams[i] = refined
+            out_lams[i] = lams[i, :k].copy()
+            out_laws[i] = zs[i].copy()
         out_aux = [tuple(int(j) for j in aux[i, : n_aux[i]]) for i in range(c)]
         return CandidateBatch(status, centres, radii, out_rows, out_wit, out_ids, out_lams, out_laws, out_aux, stats)
 

@@ -19,7 +19,7 @@ import threading
 from pathlib import Path
 
 SOURCE_DIR = Path(__file__).resolve().parent / "_native"
-SOURCES = ("lp.c", "mpqp.c", "tree.c")
+SOURCES = ("lp.c", "kkt.c", "mpqp.c", "tree.c")
 HEADERS = ("mpt_kernels.h",)
 CFLAGS = ("-std=c99", "-O2", "-fPIC", "-shared", "-ffp-contract=off", "-fno-fast-math")
 
@@ -48,6 +48,10 @@ class Problem(ctypes.Structure):
         ("Rinv", c_double_p),
         ("Zf", c_double_p),
         ("dnorm", c_double_p),
+        ("H", c_double_p),
+        ("G", c_double_p),
+        ("C", c_double_p),
+        ("E", c_double_p),
         ("tol_zero", ctypes.c_double),
         ("tol_licq", ctypes.c_double),
         ("tol_radius", ctypes.c_double),
@@ -163,6 +167,12 @@ def _declare(lib: ctypes.CDLL) -> None:
         c_double_p, c_double_p, ctypes.c_int, ctypes.c_int, ctypes.c_double, ctypes.c_double, ctypes.c_int, ctypes.c_int,
         ctypes.c_ulonglong, ctypes.c_int, ctypes.c_int, c_int_p, ctypes.c_longlong, c_ll_p, c_int_p, c_int_p, c_int_p,
         c_int_p, c_double_p, c_int_p, c_int_p, c_ll_p,
+    ]  # fmt: skip
+    lib.mpt_primal_work_doubles.restype = ctypes.c_size_t
+    lib.mpt_primal_work_doubles.argtypes = [ctypes.c_int, ctypes.c_int, ctypes.c_int]
+    lib.mpt_primal_laws.restype = ctypes.c_int
+    lib.mpt_primal_laws.argtypes = [
+        ctypes.POINTER(Problem), ctypes.c_int, c_int_p, ctypes.c_int, c_double_p, c_double_p, c_double_p, c_int_p,
     ]  # fmt: skip
     lib.mpt_region_support.restype = None
     lib.mpt_region_support.argtypes = [

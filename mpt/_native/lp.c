@@ -26,7 +26,7 @@
 #define LP_DEGEN_RUN 4     /* degenerate steps before Bland's rule */
 
 size_t lp_work_doubles(int m, int n) { return (size_t)(2 * n * n + 2 * m + 5 * n + 8); }
-size_t lp_work_ints(int m, int n) { return (size_t)(n + m + 8); }
+size_t lp_work_ints(int m, int n) { return (size_t)(n + 2 * m + 8); }
 
 static double dot(const double *a, const double *b, int n) {
     double s = 0.0;
@@ -40,15 +40,20 @@ static double gs_append(int n, int nw, const double *a, double *Q, double *L) {
     double *l = L + (size_t)nw * n;
     for (int k = 0; k < n; ++k) q[k] = a[k];
     for (int k = 0; k <= nw; ++k) l[k] = 0.0;
-    for (int pass = 0; pass < 2; ++pass) {
+    double before = sqrt(dot(q, q, n)), nrm = before;
+    /* classical Gram-Schmidt, repeated while a pass cancels more than half the norm ("twice is
+     * enough": Kahan-Parlett; at most 2 passes) */
+    for (int pass = 0; pass < 2 && nw > 0; ++pass) {
         for (int j = 0; j < nw; ++j) {
             const double *qj = Q + (size_t)j * n;
             double h = dot(qj, q, n);
             l[j] += h;
             for (int k = 0; k < n; ++k) q[k] -= h * qj[k];
         }
+        nrm = sqrt(dot(q, q, n));
+        if (nrm > 0.7071067811865476 * before) break;
+        before = nrm;
     }
-    double nrm = sqrt(dot(q, q, n));
     l[nw] = nrm;
     if (nrm > 0.0)
         for (int k = 0; k < n; ++k) q[k] /= nrm;
@@ -57,6 +62,13 @@ static double gs_append(int n, int nw, const double *a, double *Q, double *L) {
 
 int lp_maximise(int m, int n, const double *A, const double *b, const double *c, const unsigned char *skip,
                 double *x, double stop_above, int max_iter, double *obj, int *iterations, double *dwork, int *iwork) {
+    int nw = 0;
+    return lp_maximise_warm(m, n, A, b, c, skip, x, &nw, 0, stop_above, max_iter, obj, iterations, dwork, iwork);
+}
+
+int lp_maximise_warm(int m, int n, const double *A, const double *b, const double *c, const unsigned char *skip,
+                     double *x, int *n_working, const double *factors, double stop_above, int max_iter, double *obj,
+                     int *iterations, double *dwork, int *iwork) {
     double *Q = dwork;
     double *L = Q + (size_t)n * n;
     double *s = L + (size_t)n * n;
@@ -66,15 +78,40 @@ int lp_maximise(int m, int n, const double *A, const double *b, const double *c,
     double *y = qc + n;
     int *W = iwork;
     int *inW = W + n;
-    int nw = 0, degenerate_run = 0, status = LP_MAXITER, it;
+    int *act = inW + m; /* the rows not skipped, ascending */
+    int nw = 0, na = 0, degenerate_run = 0, status = LP_MAXITER, it;
     double cn = sqrt(dot(c, c, n));
 
     for (int i = 0; i < m; ++i) {
         inW[i] = 0;
-        s[i] = skip && skip[i] ? INFINITY : b[i] - dot(A + (size_t)i * n, x, n);
+        if (skip && skip[i]) {
+            s[i] = INFINITY;
+        } else {
+            s[i] = b[i] - dot(A + (size_t)i * n, x, n);
+            act[na++] = i;
+        }
     }
+    /* warm start: the given rows (tight at x, independent) form the initial working set */
+    if (factors && *n_working > 0 && *n_working <= n) { /* with their factors, as left by a previous solve */
+        for (size_t e = 0; e < 2 * (size_t)n * n; ++e) dwork[e] = factors[e];
+        for (int j = 0; j < *n_working; ++j) {
+            inW[W[j]] = 1;
+            s[W[j]] = 0.0;
+        }
+        nw = *n_working;
+    }
+    for (int j = nw; j < *n_working && nw < n; ++j) {
+        int i = W[j];
+        if (i < 0 || i >= m || inW[i] || (skip && skip[i])) continue;
+        const double *ai = A + (size_t)i * n;
+        if (gs_append(n, nw, ai, Q, L) <= 1e-9 * sqrt(dot(ai, ai, n))) continue; /* dependent: leave it out */
+        W[nw++] = i;
+        inW[i] = 1;
+        s[i] = 0.0;
+    }
+    *n_working = 0;
     if (cn == 0.0) {
-        *obj = 0.0;
+        *obj = dot(c, x, n);
         *iterations = 0;
         return LP_OPTIMAL;
     }
@@ -100,8 +137,9 @@ int lp_maximise(int m, int n, const double *A, const double *b, const double *c,
             /* Harris two-pass ratio test: pass 1 bounds the step so that no row is violated by more
              * than LP_HARRIS; pass 2 picks, among rows reached within that bound, the one most
              * opposed to d (Bland: the lowest index) */
-            for (int i = 0; i < m; ++i) {
-                if (inW[i] || (skip && skip[i])) {
+            for (int e = 0; e < na; ++e) {
+                int i = act[e];
+                if (inW[i]) {
                     ad[i] = 0.0;
                     continue;
                 }
@@ -114,8 +152,9 @@ int lp_maximise(int m, int n, const double *A, const double *b, const double *c,
                     jharris = i;
                 }
             }
-            for (int i = 0; i < m; ++i) {
-                if (inW[i] || (skip && skip[i]) || ad[i] <= LP_AD_EPS * dn) continue;
+            for (int e = 0; e < na; ++e) {
+                int i = act[e];
+                if (inW[i] || ad[i] <= LP_AD_EPS * dn) continue;
                 double t = (s[i] > 0.0 ? s[i] : 0.0) / ad[i];
                 if (t > tmax) continue;
                 if (jmin < 0 || (bland ? i < jmin : ad[i] > admin)) {
@@ -133,8 +172,8 @@ int lp_maximise(int m, int n, const double *A, const double *b, const double *c,
                 break;
             }
             for (int k = 0; k < n; ++k) x[k] += tmin * d[k];
-            for (int i = 0; i < m; ++i)
-                if (!inW[i] && !(skip && skip[i])) s[i] -= tmin * ad[i];
+            for (int e = 0; e < na; ++e)
+                if (!inW[act[e]]) s[act[e]] -= tmin * ad[act[e]];
             s[jmin] = 0.0;
             degenerate_run = (tmin * dn <= 1e-14) ? degenerate_run + 1 : 0;
             gs_append(n, nw, A + (size_t)jmin * n, Q, L);
@@ -165,9 +204,11 @@ int lp_maximise(int m, int n, const double *A, const double *b, const double *c,
         inW[W[leave]] = 0;
         for (int j = leave; j + 1 < nw; ++j) W[j] = W[j + 1];
         --nw;
-        for (int j = 0; j < nw; ++j) gs_append(n, j, A + (size_t)W[j] * n, Q, L);
+        /* rows before the one that left keep their Gram-Schmidt factors: re-append only the rest */
+        for (int j = leave; j < nw; ++j) gs_append(n, j, A + (size_t)W[j] * n, Q, L);
     }
     *obj = dot(c, x, n);
     *iterations = it;
+    *n_working = nw;
     return status;
 }

@@ -8,6 +8,8 @@
 #include <math.h>
 
 #define ROWS(P) ((P)->m + 2 * (P)->n)
+/* WARM_VERTICES: LP vertices kept per region as warm starts of the redundancy LPs */
+#define WARM_VERTICES 16
 
 size_t mpt_work_doubles(int m, int n, int nz) {
     size_t R = (size_t)(m + 2 * n), K = (size_t)(nz + 1); /* candidates have <= nz + 1 rows */
@@ -23,13 +25,16 @@ size_t mpt_work_doubles(int m, int n, int nz) {
            + (size_t)(n + 1)          /* one row */
            + (size_t)(nz + 1)         /* lexicographic coefficients */
            + R + (size_t)n             /* slacks at the centre, ray direction */
-           + lp_work_doubles((int)R, n + 1) + 16;
+           + lp_work_doubles((int)R, n + 1)
+           + mpt_primal_work_doubles(nz, nz + 1, n)
+           + (size_t)WARM_VERTICES * (size_t)n * (2 * (size_t)n + 1) /* warm starts of the redundancy LPs */
+           + 16;
 }
 
 size_t mpt_work_ints(int m, int n, int nz) {
     size_t R = (size_t)(m + 2 * n);
-    (void)nz;
-    return 6 * R + lp_work_ints((int)R, n + 1) + 16;
+    return 6 * R + lp_work_ints((int)R, n + 1) + (size_t)(2 * nz + 1) /* primal laws */
+           + (size_t)WARM_VERTICES * (n + 1) /* their working sets */ + 16;
 }
 
 static double vdot(const double *a, const double *b, int n) {
@@ -83,6 +88,24 @@ static int dependency_support(int k, const int *as, int p, const double *Lc, dou
     return q;
 }
 
+/* Keep the warm-start vertices (rows of xw, working sets in Ww/Wn, stride n, their LP factors in QLw,
+ * stride 2 n^2) inside a'x <= b; returns their number. */
+static int drop_cut_vertices(int n, int n_vert, double *xw, int *Ww, int *Wn, double *QLw, const double *a, double b) {
+    int kept = 0;
+    const size_t nf = 2 * (size_t)n * n;
+    for (int w = 0; w < n_vert; ++w) {
+        if (vdot(a, xw + (size_t)w * n, n) > b) continue;
+        if (kept != w) {
+            for (int k = 0; k < n; ++k) xw[(size_t)kept * n + k] = xw[(size_t)w * n + k];
+            for (size_t e = 0; e < nf; ++e) QLw[kept * nf + e] = QLw[w * nf + e];
+            for (int j = 0; j < Wn[w]; ++j) Ww[(size_t)kept * n + j] = Ww[(size_t)w * n + j];
+            Wn[kept] = Wn[w];
+        }
+        ++kept;
+    }
+    return kept;
+}
+
 /* Remove redundant rows of {a'x <= b} (R rows, unit norm, n columns); the point xc
  * is strictly interior.  keep[i] is set to 1 for the rows that remain. */
 /* PROBE_DEPTH: how far beyond a facet (normalised distance) its witness point is placed */
@@ -121,9 +144,15 @@ static int ray_first_hit(int R, int n, const double *A, const double *slack, con
  * for the rows that remain; witness[i] is a point PROBE_DEPTH beyond facet i inside the others. */
 static void remove_redundant(const mpt_problem *P, int R, const double *A, const double *b, const double *xc,
                              const int *order, unsigned char *skip, int *keep, int *alias, double *x, double *witness,
-                             double *bb, double *slack, double *u, unsigned char *cand, double *dwork, int *iwork,
-                             long long *stats) {
+                             double *bb, double *slack, double *u, unsigned char *cand, double *xw, int *Ww,
+                             int *Wn, double *QLw, double *dwork, int *iwork, long long *stats) {
     int n = P->n;
+    /* warm starts: the optimal vertices (with their working sets) of the LPs that proved rows
+     * redundant, up to WARM_VERTICES, each inside every facet found (a vertex a new facet cuts off is
+     * dropped).  A row is decided from the vertex furthest along its normal: beyond the row there
+     * (no LP), or by an LP from it, a few pivots (often none) where a start from xc walks to a vertex
+     * first. */
+    int n_vert = 0, next_vert = 0;
     enum { UNKNOWN = 0, FACET = 1, REDUNDANT = 2 };
     int *state = keep; /* reused: decided per row, converted to keep flags at the end */
     for (int i = 0; i < R; ++i) {
@@ -153,19 +182,39 @@ static void remove_redundant(const mpt_problem *P, int R, const double *A, const
         const double *a = A + (size_t)i * n;
         for (;;) {
             for (int j = 0; j < R; ++j) skip[j] = !(state[j] == FACET || j == i);
-            bb[i] = b[i] + 1.0;
-            for (int k = 0; k < n; ++k) x[k] = xc[k];
-            double obj;
-            int iters;
-            int st = lp_maximise(R, n, A, bb, a, skip, x, b[i] + P->tol_red, P->max_lp_iter, &obj, &iters, dwork,
-                                 iwork);
-            bb[i] = b[i];
-            stats[STAT_LP] += 1;
-            stats[STAT_LP_ITER] += iters;
-            if (st == LP_MAXITER) stats[STAT_LP_FAIL] += 1;
-            if (st == LP_OPTIMAL && obj <= b[i] + P->tol_red) {
-                state[i] = REDUNDANT; /* implied by the facets: by all rows */
-                break;
+            double obj, best = -INFINITY;
+            int iters, st, nw = 0, v = -1;
+            for (int w = 0; w < n_vert; ++w) {
+                double av = vdot(a, xw + (size_t)w * n, n);
+                if (av > best) {
+                    best = av;
+                    v = w;
+                }
+            }
+            if (v >= 0 && best > b[i] + P->tol_red) {
+                for (int k = 0; k < n; ++k) x[k] = xw[(size_t)v * n + k]; /* a point of the facets beyond row i */
+            } else {
+                bb[i] = b[i] + 1.0;
+                for (int k = 0; k < n; ++k) x[k] = v >= 0 ? xw[(size_t)v * n + k] : xc[k];
+                if (v >= 0) {
+                    nw = Wn[v];
+                    for (int j = 0; j < nw; ++j) iwork[j] = Ww[(size_t)v * n + j];
+                }
+                st = lp_maximise_warm(R, n, A, bb, a, skip, x, &nw, v >= 0 ? QLw + (size_t)v * 2 * n * n : 0,
+                                      b[i] + P->tol_red, P->max_lp_iter, &obj, &iters, dwork, iwork);
+                bb[i] = b[i];
+                stats[STAT_LP] += 1;
+                stats[STAT_LP_ITER] += iters;
+                if (st == LP_MAXITER) stats[STAT_LP_FAIL] += 1;
+                if (st == LP_OPTIMAL && obj <= b[i] + P->tol_red) {
+                    state[i] = REDUNDANT; /* implied by the facets: by all rows */
+                    int w = n_vert < WARM_VERTICES ? n_vert++ : next_vert++ % WARM_VERTICES;
+                    for (int k = 0; k < n; ++k) xw[(size_t)w * n + k] = x[k];
+                    for (int j = 0; j < nw; ++j) Ww[(size_t)w * n + j] = iwork[j];
+                    Wn[w] = nw;
+                    for (size_t e = 0; e < 2 * (size_t)n * n; ++e) QLw[(size_t)w * 2 * n * n + e] = dwork[e];
+                    break;
+                }
             }
             /* x lies beyond row i and inside every facet found: shoot from xc towards it */
             for (int k = 0; k < n; ++k) u[k] = x[k] - xc[k];
@@ -186,6 +235,8 @@ static void remove_redundant(const mpt_problem *P, int R, const double *A, const
                     state[i] = REDUNDANT;
                 } else {
                     state[i] = FACET;
+                    n_vert = drop_cut_vertices(n, n_vert, xw, Ww, Wn, QLw, a, b[i]);
+                    next_vert = 0;
                     double ac = vdot(a, xc, n), sc = 1.0;
                     if (obj > b[i] + PROBE_DEPTH && obj > ac) sc = (b[i] + PROBE_DEPTH - ac) / (obj - ac);
                     double *wi = witness + (size_t)i * n;
@@ -194,6 +245,8 @@ static void remove_redundant(const mpt_problem *P, int R, const double *A, const
                 break;
             }
             state[f] = FACET;
+            n_vert = drop_cut_vertices(n, n_vert, xw, Ww, Wn, QLw, A + (size_t)f * n, b[f]);
+            next_vert = 0;
             double step = PROBE_DEPTH / adf, room = 0.5 * (t2 - t1);
             double t = t1 + (step < room ? step : room);
             double *wf = witness + (size_t)f * n;
@@ -434,7 +487,11 @@ static int evaluate_one(const mpt_problem *P, int k, const int *as, int flags, d
         for (int i = nv - 2 * n; i < nv; ++i) order[o++] = i;
         for (int i = 0; i < nv - 2 * n; ++i) order[o++] = i;
         remove_redundant(P, nv, NA, Nb, centre, order, skip, keep, alias, xp, CA, Cb, scratch, scratch + R,
-                         cand, lpw, lpi, stats);
+                         cand, lpw + lp_work_doubles(R, n1) + mpt_primal_work_doubles(nz, nz + 1, n),
+                         lpi + lp_work_ints(R, n1) + 2 * nz + 1,
+                         lpi + lp_work_ints(R, n1) + 2 * nz + 1 + (size_t)WARM_VERTICES * n,
+                         lpw + lp_work_doubles(R, n1) + mpt_primal_work_doubles(nz, nz + 1, n) + (size_t)WARM_VERTICES * n,
+                         lpw, lpi, stats);
         /* constraint rows identical to a kept constraint facet: the walk crosses them too */
         for (int j = 0; j < nv; ++j) {
             int i = alias[j];
@@ -455,6 +512,8 @@ static int evaluate_one(const mpt_problem *P, int k, const int *as, int flags, d
         ++q;
     }
     *n_rows = q;
+    if (flags & EVAL_PRIMAL_LAWS) /* on failure the dual-form laws stay */
+        (void)mpt_primal_laws(P, k, as, MPT_PRIMAL_REFINE_STEPS, z, lam, lpw + lp_work_doubles(R, n1), lpi + lp_work_ints(R, n1));
     return EVAL_FULL;
 }
 

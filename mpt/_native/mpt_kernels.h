@@ -17,6 +17,14 @@ size_t lp_work_doubles(int m, int n);
 size_t lp_work_ints(int m, int n);
 int lp_maximise(int m, int n, const double *A, const double *b, const double *c, const unsigned char *skip,
                 double *x, double stop_above, int max_iter, double *obj, int *iterations, double *dwork, int *iwork);
+/* The same from a warm start: on entry iwork[0..*n_working) are rows tight at x (a vertex of a
+ * previous solve), taken as the initial working set (dependent ones dropped); on exit *n_working and
+ * iwork[0..*n_working) hold the final working set and dwork[0..2 n^2) its factors (Q, then L).
+ * factors (optional, 2 n^2 doubles): those factors as a previous solve left them for the same
+ * working set, which is then taken as is instead of being factorised again. */
+int lp_maximise_warm(int m, int n, const double *A, const double *b, const double *c, const unsigned char *skip,
+                     double *x, int *n_working, const double *factors, double stop_above, int max_iter, double *obj,
+                     int *iterations, double *dwork, int *iwork);
 
 /* ---- mpQP in dual (least-distance) form ----
  * With H = R'R and M = G R^-1, an active set AS factorises as M_AS = L Q (Gram-Schmidt).  With
@@ -34,6 +42,10 @@ typedef struct {
     const double *Rinv;   /* nz x nz  R^-1 (upper triangular) */
     const double *Zf;     /* nz x (n+1)  unconstrained optimiser law */
     const double *dnorm;  /* m   norms of the rows of D (scale references) */
+    const double *H;      /* nz x nz  Hessian (primal KKT solve of the stored laws) */
+    const double *G;      /* m x nz   constraint rows */
+    const double *C;      /* nz x (n+1)  linear cost law f + F theta */
+    const double *E;      /* m x (n+1)   right-hand side law w + S theta */
     double tol_zero;      /* constant-row test, relative to the row's scale */
     double tol_licq;      /* relative residual of an active dual row against the others */
     double tol_radius;    /* full-dimensional when the Chebyshev radius >= this */
@@ -52,7 +64,19 @@ enum {
     EVAL_LPFAIL = 5  /* an LP hit its iteration limit */
 };
 
-enum { EVAL_MINIMAL = 1 };  /* flags: remove redundant half-spaces of full regions */
+enum { EVAL_MINIMAL = 1, EVAL_PRIMAL_LAWS = 2 };
+/* flags: remove redundant half-spaces of full regions; re-solve full regions' laws from the primal
+ * KKT system (mpt_primal_laws, 2 refinement steps; the dual-form laws are kept if it fails) */
+
+/* Optimiser (nz x n1) and multiplier (k x n1) laws of active set AS from the primal KKT system
+ * [[H, G_AS'], [G_AS, 0]] [Z; Lam] = [-C; E_AS]: LU with partial pivoting, then `refine` steps of
+ * iterative refinement with residuals accumulated in long double.  Returns 0 on success, -1 if a
+ * pivot is exactly zero or the solution is not finite (z, lam then unspecified).  work: at least
+ * mpt_primal_work_doubles(nz, k, n) doubles, iwork nz + k ints. */
+#define MPT_PRIMAL_REFINE_STEPS 2 /* the solver's steps (mpt.dual.REFINEMENT_STEPS mirrors it) */
+size_t mpt_primal_work_doubles(int nz, int k, int n);
+int mpt_primal_laws(const mpt_problem *P, int k, const int *as, int refine, double *z, double *lam, double *work,
+                    int *iwork);
 
 /* statistics accumulated by the batch evaluation */
 enum { STAT_LP = 0, STAT_LP_ITER = 1, STAT_LP_FAIL = 2, STAT_COUNT = 4 };
@@ -106,6 +130,13 @@ int mpt_build_tree(int n, int H, const double *hp, int N, const long long *off, 
 void mpt_region_support(int n, const double *hp, int N, const long long *off, const int *refs, const double *centres,
                         int D, const double *dirs, int max_iter, double *out, double *dwork, int *iwork,
                         long long *stats);
+
+/* Support intervals of the parts of regions inside a cell (nc rows [a, b] of cell, a'x <= b), from a
+ * point pts[i] of each part: out[i] = [lo (D), hi (D)] over {region reg[i], cell}; NAN where an LP
+ * fails; reg[i] = -1 is the cell alone.  Work sizes as mpt_tree_work_*(n, max region rows + nc). */
+void mpt_cell_support(int n, const double *hp, const long long *off, const int *refs, int nc, const double *cell,
+                      int nreg, const int *reg, const double *pts, int D, const double *dirs, int max_iter,
+                      double *out, double *dwork, int *iwork, long long *stats);
 
 /* Validity of half-spaces for polytopes (region merging): valid[k] = max over polytope k of the test
  * row's a'x is <= b + tol. */

@@ -7,7 +7,9 @@ solver's.
 
 from __future__ import annotations
 
+import re
 from fractions import Fraction
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -69,16 +71,23 @@ def test_stored_laws_are_exact_on_a_nearly_singular_hessian(nearly_singular, mon
     # LU: 1.0e-11; the kernel's dual-form laws: 6.8e-9)
     assert _law_errors(partition, dual) <= 1e-13
     # the dual-form recovery alone (the kernel's laws) loses digits here: the test can fail
-    monkeypatch.setattr(dual_module, "primal_laws", lambda *args: None)
+    monkeypatch.setattr(dual_module, "PRIMAL_LAWS", False)
     kernel = mpt.solve_mpqp(problem)
     assert len(kernel) == len(partition)
     assert _law_errors(kernel, dual) > 1e-9
+    # and plain LU (no refinement) is not enough either
+    plain = max(
+        float(np.max(np.abs(primal_laws(dual, partition.active_set(r), steps=0)[0] - _exact_laws(dual, partition.active_set(r))[0])))
+        / max(1.0, float(np.max(np.abs(partition.laws_unit[r]))))
+        for r in range(len(partition))
+    )
+    assert plain > 1e-13
 
 
 def test_primal_laws_match_the_kernel_on_a_well_conditioned_problem(make_random_mpqp, monkeypatch):
     problem = make_random_mpqp(np.random.default_rng(3), 4, 12, 3)
     refined = mpt.solve_mpqp(problem)
-    monkeypatch.setattr(dual_module, "primal_laws", lambda *args: None)
+    monkeypatch.setattr(dual_module, "PRIMAL_LAWS", False)
     kernel = mpt.solve_mpqp(problem)
     assert len(refined) == len(kernel) > 5
     assert np.array_equal(refined.A_unit, kernel.A_unit)  # the half-spaces are the kernel's
@@ -93,3 +102,25 @@ def test_primal_laws_returns_none_on_a_singular_kkt_matrix(make_random_mpqp):
     # the same row twice: G_A has rank 1, the KKT matrix is singular
     object.__setattr__(dual, "G", np.vstack([dual.G[:1], dual.G[:1], dual.G[2:]]))
     assert primal_laws(dual, (0, 1)) is None
+
+
+def test_primal_laws_reproduce_the_stored_laws(nearly_singular):
+    partition = mpt.solve_mpqp(nearly_singular)
+    dual = build_dual(nearly_singular, partition.normalization, nearly_singular.tolerances)
+    for r in range(len(partition)):
+        Z, Lam = primal_laws(dual, partition.active_set(r))
+        lo, hi = partition.active_offsets[r], partition.active_offsets[r + 1]
+        assert np.array_equal(Z, partition.laws_unit[r]) and np.array_equal(Lam, partition.lambdas_unit[lo:hi])
+
+
+def test_refinement_steps_mirror_the_kernel_constant():
+    header = (Path(dual_module.__file__).parent / "_native" / "mpt_kernels.h").read_text()
+    match = re.search(r"#define MPT_PRIMAL_REFINE_STEPS (\d+)", header)
+    assert match and int(match.group(1)) == dual_module.REFINEMENT_STEPS
+
+
+@pytest.mark.parametrize("steps", [-1, 9, 1.5, True])
+def test_primal_laws_rejects_bad_steps(nearly_singular, steps):
+    dual = build_dual(nearly_singular, mpt.Normalization.from_box(nearly_singular.theta_lo, nearly_singular.theta_hi), nearly_singular.tolerances)
+    with pytest.raises(ValueError, match="steps"):
+        primal_laws(dual, (0,), steps=steps)
