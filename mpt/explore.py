@@ -98,6 +98,7 @@ class _Exploration:
         self.repair_regions = 0
         self.unresolved = 0
         self.small_facets = 0
+        self.boundary_facets = 0
         # region storage
         self.masks: list[int] = []
         self.active: list[tuple[int, ...]] = []
@@ -108,6 +109,7 @@ class _Exploration:
         self.row_ids: list[np.ndarray] = []
         self.lambdas: list[np.ndarray] = []
         self.laws: list[np.ndarray] = []
+        self.facet_keys: list[np.ndarray] = []  # hyperplane keys of each region's rows (coverage repair)
         self._oracle: QPOracle | None = None
 
     # -- driver ---------------------------------------------------------------
@@ -223,6 +225,7 @@ class _Exploration:
         self.row_ids.append(res.row_ids[i])
         self.lambdas.append(res.lambdas[i])
         self.laws.append(res.laws[i])
+        self.facet_keys.append(_hyperplane_keys(res.rows[i]))
 
     # -- start and repair -------------------------------------------------------
     def oracle(self) -> QPOracle:
@@ -277,20 +280,25 @@ class _Exploration:
         there are evaluated and those whose region holds the point are queued.
         """
         index = {mask: r for r, mask in enumerate(self.masks)}
+        across = _HyperplaneIndex(self.facet_keys)
         pending: list[np.ndarray] = []
         for r in range(start, len(self.masks)):
             mask = self.masks[r]
-            rows, ids = self.rows[r], self.row_ids[r]
+            ids, keys = self.row_ids[r], self.facet_keys[r]
             for j, rid in enumerate(ids):
                 if rid >= self.m:
                     continue
                 neighbour = mask ^ (1 << int(rid))
                 if self.seen.get(neighbour) == CandidateStatus.FULL:
                     continue
-                family = [f for f in (neighbour, *(neighbour & ~(1 << i) for i in _indices(neighbour) if i != rid))
-                          if f in index]  # fmt: skip
-                if any(self._has_facet(index[f], -rows[j]) for f in family):
+                family = {index[f] for f in (neighbour, *(neighbour & ~(1 << i) for i in _indices(neighbour) if i != rid))
+                          if f in index}  # fmt: skip
+                opposite = across.regions(-keys[j])  # regions with a facet on this hyperplane, facing this one
+                if not family.isdisjoint(opposite):
                     continue  # a neighbour lies across the same hyperplane
+                if self._infeasible_beyond(r, int(rid)):
+                    self.boundary_facets += 1
+                    continue
                 self.repair_probes += 1
                 point = self._probe_point(r, j)
                 if point is None:
@@ -298,7 +306,7 @@ class _Exploration:
                     continue
                 if np.any(np.abs(point) > 1.0):
                     continue  # the facet lies on the box boundary: nothing beyond it to cover
-                if any(self._contains(index[f], point) for f in family):
+                if any(self._contains(f, point) for f in family) or any(self._contains(f, point) for f in opposite):
                     continue
                 pending.append(point)
         unlocated = []
@@ -367,6 +375,26 @@ class _Exploration:
                     found = True
         return found
 
+    def _infeasible_beyond(self, r: int, i: int) -> bool:
+        """Whether the QP is infeasible beyond the slack-row facet ``i`` of region ``r`` (Farkas).
+
+        If ``g_i = sum_j alpha_j g_j`` over the active rows with every ``alpha_j <= 0``, then
+        ``g_i z >= sum_j alpha_j (w_j + S_j theta)`` for every feasible ``z``, so ``g_i z <= w_i + S_i
+        theta`` needs ``r(theta) = w_i + S_i theta - sum_j alpha_j (w_j + S_j theta) >= 0``; ``r`` is
+        the slack of row ``i`` along the region's law, which is negative beyond the facet: no ``z``
+        is feasible there (the multipliers ``y_i = 1``, ``y_j = -alpha_j`` certify it).
+        """
+        active = self.active[r]
+        if not active or i in active:
+            return False
+        G = self.dual.G
+        GA = G[list(active)]
+        alpha, *_ = np.linalg.lstsq(GA.T, G[i], rcond=None)
+        scale = float(np.linalg.norm(G[i]))
+        if float(np.linalg.norm(GA.T @ alpha - G[i])) > FARKAS_RESIDUAL * scale:
+            return False  # g_i is not in the span of the active rows
+        return bool(np.all(alpha <= FARKAS_RESIDUAL * max(1.0, float(np.max(np.abs(alpha))))))
+
     def _probe_point(self, r: int, j: int) -> np.ndarray | None:
         """The kernel's witness beyond facet ``j`` of region ``r`` if usable, else one computed here."""
         rows = self.rows[r]
@@ -374,13 +402,9 @@ class _Exploration:
         if w is not None and np.all(np.isfinite(w)):
             excess = rows[:, :-1] @ w - rows[:, -1]
             others = np.delete(excess, j)
-            if excess[j] > 10 * self.tol.facet and (others.size == 0 or others.max() < -self.tol.facet):
+            if excess[j] > 5 * self.tol.facet and (others.size == 0 or others.max() < -self.tol.facet):
                 return w
         return _beyond_facet(rows, j, self.centres[r], self.tol.facet)
-
-    def _has_facet(self, r: int, row: np.ndarray) -> bool:
-        """Whether region ``r`` has the half-space ``row`` (``[a, b]``, unit ``a``) among its facets."""
-        return bool(np.any(np.max(np.abs(self.rows[r] - row), axis=1) <= 1e3 * self.tol.hyperplane))
 
     def _contains(self, r: int, point: np.ndarray) -> bool:
         rows = self.rows[r]
@@ -406,6 +430,7 @@ class _Exploration:
             repair_regions=self.repair_regions,
             unresolved_facets=self.unresolved,
             small_facets=self.small_facets,
+            boundary_facets=self.boundary_facets,
             rounds=self.rounds,
         )
         return Partition(
@@ -456,6 +481,44 @@ def _concatenate(batches: list[CandidateBatch]) -> CandidateBatch:
         aux=[r for b in batches for r in b.aux],
         stats=np.sum([b.stats for b in batches], axis=0),
     )
+
+
+FARKAS_RESIDUAL = 1e-12
+"""Relative residual of the dependency ``g_i = G_A' alpha`` (and sign slack of ``alpha``) of a Farkas certificate."""
+
+HYPERPLANE_GRID = 2.0**-20
+"""Grid of the hyperplane keys: rows ``[a, b]`` (unit ``a``) rounded to it before hashing."""
+
+_KEY_MULTIPLIERS = np.random.default_rng(20261212).integers(1, 2**62, size=64, dtype=np.int64) | 1
+
+
+def _hyperplane_keys(rows: np.ndarray) -> np.ndarray:
+    """64-bit keys of half-space rows ``(q, n + 1)``: equal for rows equal on :data:`HYPERPLANE_GRID`.
+
+    Odd in the row (``key(-row) == -key(row)``, as rounding is symmetric), so the regions on the
+    other side of a facet are looked up under the negated key. Rows that differ by rounding noise
+    can straddle a grid line and get different keys: a key match is a hint, never a proof (the
+    repair checks containment; a miss only costs an online solve).
+    """
+    grid = np.rint(rows / HYPERPLANE_GRID).astype(np.int64)
+    with np.errstate(over="ignore"):
+        return grid @ _KEY_MULTIPLIERS[: rows.shape[1]]  # wraps around: a hash
+
+
+class _HyperplaneIndex:
+    """The stored regions by the hyperplane keys of their rows (sorted keys, searched)."""
+
+    def __init__(self, keys: list[np.ndarray]) -> None:
+        counts = np.array([k.size for k in keys], dtype=np.int64)
+        flat = np.concatenate(keys) if keys else np.zeros(0, dtype=np.int64)
+        owner = np.repeat(np.arange(len(keys), dtype=np.int64), counts)
+        order = np.argsort(flat, kind="stable")
+        self.keys, self.owner = flat[order], owner[order]
+
+    def regions(self, key: np.int64) -> set[int]:
+        lo = np.searchsorted(self.keys, key, side="left")
+        hi = np.searchsorted(self.keys, key, side="right")
+        return set(self.owner[lo:hi].tolist())
 
 
 def _feasible_point(problem: MPQP, norm: Normalization) -> np.ndarray | None:

@@ -38,6 +38,9 @@ class SolveStats:
         Probed facets beyond which no optimal active set could be identified.
     small_facets : int
         Facets too small (inscribed radius below ~1e-7) to probe beyond.
+    boundary_facets : int
+        Facets the coverage repair did not probe because a Farkas certificate shows the QP
+        infeasible beyond them (they bound the feasible parameter set).
     rounds : int
         Exploration rounds (chunks).
     """
@@ -52,6 +55,7 @@ class SolveStats:
     repair_regions: int = 0
     unresolved_facets: int = 0
     small_facets: int = 0
+    boundary_facets: int = 0
     rounds: int = 0
 
     def as_dict(self) -> dict[str, Any]:
@@ -66,6 +70,7 @@ class SolveStats:
             "repair_regions": self.repair_regions,
             "unresolved_facets": self.unresolved_facets,
             "small_facets": self.small_facets,
+            "boundary_facets": self.boundary_facets,
             "rounds": self.rounds,
         }
 

@@ -131,13 +131,6 @@ void mpt_region_support(int n, const double *hp, int N, const long long *off, co
                         int D, const double *dirs, int max_iter, double *out, double *dwork, int *iwork,
                         long long *stats);
 
-/* Support intervals of the parts of regions inside a cell (nc rows [a, b] of cell, a'x <= b), from a
- * point pts[i] of each part: out[i] = [lo (D), hi (D)] over {region reg[i], cell}; NAN where an LP
- * fails; reg[i] = -1 is the cell alone.  Work sizes as mpt_tree_work_*(n, max region rows + nc). */
-void mpt_cell_support(int n, const double *hp, const long long *off, const int *refs, int nc, const double *cell,
-                      int nreg, const int *reg, const double *pts, int D, const double *dirs, int max_iter,
-                      double *out, double *dwork, int *iwork, long long *stats);
-
 /* Validity of half-spaces for polytopes (region merging): valid[k] = max over polytope k of the test
  * row's a'x is <= b + tol. */
 void mpt_rows_valid(int n, const double *hp, int nchecks, const long long *poff, const int *prow,
