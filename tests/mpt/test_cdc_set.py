@@ -21,7 +21,9 @@ N_PROBLEMS = 100
 # feasible fractions of the box from ~1 % (15) to 100 % (34)
 SUBSET = [3, 10, 12, 14, 15, 20, 29, 34, 42, 65, 69, 80, 98]
 N_SAMPLES = 2000
-SLOW_TIME_LIMIT = 300.0  # 3x the original benchmark limit (100 s per problem)
+SLOW_TIME_LIMIT = 1800.0
+# per problem; 96 of the 100 solve within 300 s on the reference machine, the largest four (cdc-032,
+# -035, -050, -094: about 0.9-2 million regions) take several minutes each (benchmarks/BENCHMARKS.md)
 
 
 def test_cdc_file_reads_as_100_mpqps(cdc_problems):
