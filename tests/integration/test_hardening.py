@@ -32,7 +32,7 @@ This docstring is the map of the whole deliverable: what this module tests, and 
      test_missing_table_set, test_unloadable_table_set, test_unknown_option_is_one_line,
      test_an_incomplete_table_set_says_how_to_complete_it).
    The Python API (a ValueError / TypeError naming the argument; KeyError naming an absent controller):
-   - Here: ``test_table_set_bad_arguments`` (an unknown loop or mode, a mode that is no integer, theta
+   - Here: ``test_table_set_bad_arguments`` (an unknown loop or mode, a mode that is no integer (True included), theta
      of another loop's length, not numbers, ragged, 3-d, a batch of the wrong width; through
      ``first_move``, ``evaluate`` and ``evaluate_batch``), ``test_measurement_of_the_wrong_length``.
    - Covered elsewhere: theta of the wrong length: tests/tables/test_tables_format.py::
@@ -258,6 +258,7 @@ THETA12 = np.zeros(12)
         pytest.param("attitude", 1.5, THETA12, TypeError, r"mode must be an integer; got 1\.5", id="fractional-mode"),
         pytest.param("attitude", "1", THETA12, TypeError, "mode must be an integer; got '1'", id="mode-as-text"),
         pytest.param("attitude", None, THETA12, TypeError, "mode must be an integer; got None", id="mode-none"),
+        pytest.param("attitude", True, THETA12, TypeError, "mode must be an integer; got True", id="mode-bool"),
         pytest.param("altitude", 1, THETA12, ValueError, r"theta must have shape \(5,\)", id="attitude-theta-to-altitude"),
         pytest.param("attitude", 1, np.zeros(5), ValueError, r"theta must have shape \(12,\)", id="altitude-theta-to-attitude"),
         pytest.param("attitude", 1, "abc", TypeError, "theta must be an array of real numbers; got str", id="theta-text"),

@@ -420,7 +420,8 @@ class TableSet:
 
         Through the C runtime when available (see :meth:`ControllerTable.evaluate_one`).
         """
-        table = self._controllers.get((loop, j)) or self.controller(loop, j)
+        # the dict shortcut only for exact ints: True would find mode 1 (True == 1)
+        table = (self._controllers.get((loop, j)) if type(j) is int else None) or self.controller(loop, j)
         return table.evaluate_one(theta)
 
     def first_move(self, loop: str, mode: int, theta: Any) -> np.ndarray:
@@ -431,7 +432,7 @@ class TableSet:
         :meth:`ControllerTable.evaluate_one`); a batch through the vectorised numpy walk.
         """
         theta = _real_array(theta)
-        table = self._controllers.get((loop, mode)) or self.controller(loop, mode)
+        table = (self._controllers.get((loop, mode)) if type(mode) is int else None) or self.controller(loop, mode)
         if theta.ndim == 1:
             return table.evaluate_one(theta)[0]
         return table.evaluate(theta).du0
