@@ -438,6 +438,20 @@ def test_manifest_schema_changes(small_set, tmp_path, capsys, edit, match):
     assert len(lines) == 1 and f"{path / fmt.MANIFEST}: controller" in lines[0], lines
 
 
+@pytest.mark.parametrize("schema", [2.0, True, "2"])
+def test_manifest_schema_must_be_the_integer(small_set, tmp_path, capsys, schema):
+    """A schema of 2.0 (or True, or "2") is not schema 2: JSON keeps the distinction, so the loader does."""
+    path = shutil.copytree(small_set, tmp_path / "set")
+    manifest = json.loads((path / fmt.MANIFEST).read_text())
+    manifest["schema"] = schema
+    manifest["checksum"] = manifest_checksum(manifest)
+    (path / fmt.MANIFEST).write_text(fmt.json_text(manifest))
+    with pytest.raises(TableError, match=f"schema {schema!r} is not the supported schema {fmt.SCHEMA}"):
+        load_tables(path)
+    assert cli.main(["info", "--tables", str(path)]) == cli.EXIT_USAGE
+    assert "is not the supported schema" in capsys.readouterr().err
+
+
 @pytest.mark.parametrize("constant", ["NaN", "Infinity", "-Infinity"])
 @pytest.mark.parametrize("where", ["config", "runtime"])
 def test_manifest_with_a_non_finite_constant_is_refused(small_set, tmp_path, constant, where):

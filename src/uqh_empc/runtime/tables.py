@@ -472,7 +472,7 @@ def read_manifest(path: Path) -> dict[str, Any]:
         raise TableError(f"{file}: not valid JSON (nested too deeply)") from None
     if not isinstance(manifest, dict):
         raise TableError(f"{file}: the manifest must be a JSON object")
-    if manifest.get("schema") != fmt.SCHEMA:
+    if type(manifest.get("schema")) is not int or manifest["schema"] != fmt.SCHEMA:  # 2.0 and True are not 2
         raise TableError(f"{file}: schema {manifest.get('schema')!r} is not the supported schema {fmt.SCHEMA}")
     for key in ("checksum", "config", "controllers", "runtime"):
         if key not in manifest:
