@@ -109,7 +109,7 @@ class _Exploration:
         self.row_ids: list[np.ndarray] = []
         self.lambdas: list[np.ndarray] = []
         self.laws: list[np.ndarray] = []
-        self.facet_keys: list[np.ndarray] = []  # hyperplane keys of each region's rows (coverage repair)
+        self.facet_keys: list[np.ndarray] = []  # hyperplane keys of the regions' rows, filled by the repair
         self._oracle: QPOracle | None = None
 
     # -- driver ---------------------------------------------------------------
@@ -225,7 +225,6 @@ class _Exploration:
         self.row_ids.append(res.row_ids[i])
         self.lambdas.append(res.lambdas[i])
         self.laws.append(res.laws[i])
-        self.facet_keys.append(_hyperplane_keys(res.rows[i]))
 
     # -- start and repair -------------------------------------------------------
     def oracle(self) -> QPOracle:
@@ -280,6 +279,7 @@ class _Exploration:
         there are evaluated and those whose region holds the point are queued.
         """
         index = {mask: r for r, mask in enumerate(self.masks)}
+        self._key_new_regions()
         across = _HyperplaneIndex(self.facet_keys)
         pending: list[np.ndarray] = []
         for r in range(start, len(self.masks)):
@@ -326,6 +326,13 @@ class _Exploration:
         for point in points[self._locate_stored(points) < 0]:
             if not self._resolve_degenerate(point):
                 self.unresolved += 1
+
+    def _key_new_regions(self, chunk: int = 4096) -> None:
+        """Extend :attr:`facet_keys` to every stored region (vectorised over chunks of regions)."""
+        for lo in range(len(self.facet_keys), len(self.rows), chunk):
+            rows = self.rows[lo : lo + chunk]
+            keys = _hyperplane_keys(np.concatenate(rows))
+            self.facet_keys.extend(np.split(keys, np.cumsum([len(r) for r in rows])[:-1]))
 
     def _locate_stored(self, points: np.ndarray) -> np.ndarray:
         """First stored region holding each point (within the facet tolerance), -1 if none."""
