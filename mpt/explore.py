@@ -111,6 +111,7 @@ class _Exploration:
         self.laws: list[np.ndarray] = []
         self.facet_keys: list[np.ndarray] = []  # hyperplane keys of the regions' rows, filled by the repair
         self._oracle: QPOracle | None = None
+        self._farkas: tuple[int, np.ndarray, np.ndarray] | None = None  # region, its dependency coefficients
 
     # -- driver ---------------------------------------------------------------
     def run(self) -> Partition:
@@ -284,7 +285,8 @@ class _Exploration:
         pending: list[np.ndarray] = []
         for r in range(start, len(self.masks)):
             mask = self.masks[r]
-            ids, keys = self.row_ids[r], self.facet_keys[r]
+            ids = self.row_ids[r]
+            lo, hi = across.spans(-self.facet_keys[r])  # per facet: the regions facing it on its hyperplane
             for j, rid in enumerate(ids):
                 if rid >= self.m:
                     continue
@@ -293,7 +295,7 @@ class _Exploration:
                     continue
                 family = {index[f] for f in (neighbour, *(neighbour & ~(1 << i) for i in _indices(neighbour) if i != rid))
                           if f in index}  # fmt: skip
-                opposite = across.regions(-keys[j])  # regions with a facet on this hyperplane, facing this one
+                opposite = across.owners(int(lo[j]), int(hi[j]))
                 if not family.isdisjoint(opposite):
                     continue  # a neighbour lies across the same hyperplane
                 if self._infeasible_beyond(r, int(rid)):
@@ -394,13 +396,17 @@ class _Exploration:
         active = self.active[r]
         if not active or i in active:
             return False
-        G = self.dual.G
-        GA = G[list(active)]
-        alpha, *_ = np.linalg.lstsq(GA.T, G[i], rcond=None)
-        scale = float(np.linalg.norm(G[i]))
-        if float(np.linalg.norm(GA.T @ alpha - G[i])) > FARKAS_RESIDUAL * scale:
+        if self._farkas is None or self._farkas[0] != r:  # every row at once for region r (facets come by region)
+            G = self.dual.G
+            GA = G[list(active)]
+            alpha, *_ = np.linalg.lstsq(GA.T, G.T, rcond=None)  # (|A|, m)
+            residual = np.linalg.norm(GA.T @ alpha - G.T, axis=0)
+            self._farkas = (r, alpha, residual <= FARKAS_RESIDUAL * np.linalg.norm(G, axis=1))
+        _, alpha, spanned = self._farkas
+        if not spanned[i]:
             return False  # g_i is not in the span of the active rows
-        return bool(np.all(alpha <= FARKAS_RESIDUAL * max(1.0, float(np.max(np.abs(alpha))))))
+        a = alpha[:, i]
+        return bool(np.all(a <= FARKAS_RESIDUAL * max(1.0, float(np.max(np.abs(a))))))
 
     def _probe_point(self, r: int, j: int) -> np.ndarray | None:
         """The kernel's witness beyond facet ``j`` of region ``r`` if usable, else one computed here."""
@@ -522,10 +528,12 @@ class _HyperplaneIndex:
         order = np.argsort(flat, kind="stable")
         self.keys, self.owner = flat[order], owner[order]
 
-    def regions(self, key: np.int64) -> set[int]:
-        lo = np.searchsorted(self.keys, key, side="left")
-        hi = np.searchsorted(self.keys, key, side="right")
-        return set(self.owner[lo:hi].tolist())
+    def spans(self, keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """For each key, the range ``[lo, hi)`` of :attr:`owner` holding the regions with a row of that key."""
+        return np.searchsorted(self.keys, keys, side="left"), np.searchsorted(self.keys, keys, side="right")
+
+    def owners(self, lo: int, hi: int) -> set[int]:
+        return set(self.owner[lo:hi].tolist()) if hi > lo else set()
 
 
 def _feasible_point(problem: MPQP, norm: Normalization) -> np.ndarray | None:
