@@ -272,7 +272,9 @@ class _Exploration:
         """Probe beyond facets (of regions ``start:``) whose add/remove neighbour is not a stored region.
 
         A facet is covered when an exchange neighbour lies across the same
-        hyperplane, or when a point just beyond it lies in a stored region.
+        hyperplane (looked up by hashed hyperplane keys), when a Farkas
+        certificate shows the QP infeasible beyond it (:meth:`_infeasible_beyond`),
+        or when a point just beyond it lies in a stored region.
         Otherwise the online QP at that point gives the optimal active set,
         which is queued; if it is already known but does not hold the point
         (degenerate points, where the online solver's active set need not be

@@ -305,6 +305,12 @@ static int evaluate_one(const mpt_problem *P, int k, const int *as, int flags, d
     unsigned char *skip = (unsigned char *)(alias + R); /* R bytes in R ints */
     unsigned char *cand = (unsigned char *)(alias + 2 * R); /* R bytes in R ints */
     int *lpi = alias + 3 * R;
+    double *pkw = lpw + lp_work_doubles(R, n1);                  /* primal KKT solve */
+    double *warm_x = pkw + mpt_primal_work_doubles(nz, nz + 1, n); /* WARM_VERTICES x n vertices */
+    double *warm_f = warm_x + (size_t)WARM_VERTICES * n;           /* their LP factors, 2 n^2 each */
+    int *pki = lpi + lp_work_ints(R, n1);                         /* 2 nz + 1 */
+    int *warm_w = pki + 2 * nz + 1;                               /* WARM_VERTICES x n working sets */
+    int *warm_n = warm_w + (size_t)WARM_VERTICES * n;             /* their sizes */
 
     *n_aux = 0;
     if (k > K) return EVAL_LICQ; /* more rows than the work arrays hold: dependent anyway */
@@ -487,11 +493,7 @@ static int evaluate_one(const mpt_problem *P, int k, const int *as, int flags, d
         for (int i = nv - 2 * n; i < nv; ++i) order[o++] = i;
         for (int i = 0; i < nv - 2 * n; ++i) order[o++] = i;
         remove_redundant(P, nv, NA, Nb, centre, order, skip, keep, alias, xp, CA, Cb, scratch, scratch + R,
-                         cand, lpw + lp_work_doubles(R, n1) + mpt_primal_work_doubles(nz, nz + 1, n),
-                         lpi + lp_work_ints(R, n1) + 2 * nz + 1,
-                         lpi + lp_work_ints(R, n1) + 2 * nz + 1 + (size_t)WARM_VERTICES * n,
-                         lpw + lp_work_doubles(R, n1) + mpt_primal_work_doubles(nz, nz + 1, n) + (size_t)WARM_VERTICES * n,
-                         lpw, lpi, stats);
+                         cand, warm_x, warm_w, warm_n, warm_f, lpw, lpi, stats);
         /* constraint rows identical to a kept constraint facet: the walk crosses them too */
         for (int j = 0; j < nv; ++j) {
             int i = alias[j];
@@ -513,7 +515,7 @@ static int evaluate_one(const mpt_problem *P, int k, const int *as, int flags, d
     }
     *n_rows = q;
     if (flags & EVAL_PRIMAL_LAWS) /* on failure the dual-form laws stay */
-        (void)mpt_primal_laws(P, k, as, MPT_PRIMAL_REFINE_STEPS, z, lam, lpw + lp_work_doubles(R, n1), lpi + lp_work_ints(R, n1));
+        (void)mpt_primal_laws(P, k, as, MPT_PRIMAL_REFINE_STEPS, z, lam, pkw, pki);
     return EVAL_FULL;
 }
 
