@@ -202,8 +202,12 @@ def kkt_residual(
     return float(max(terms))
 
 
-def kkt_residuals(problem: MPQP, partition: Partition) -> tuple[np.ndarray, int]:
+def kkt_residuals(problem: MPQP, partition: Partition, chunk: int = 16384) -> tuple[np.ndarray, int]:
     """Scaled KKT residual (:func:`kkt_residual`) of every region's laws at its Chebyshev centre.
+
+    The laws are evaluated as the partition evaluates them (the optimiser law in the normalised
+    coordinates, the multipliers as solved at the centre, :attr:`Partition.lambda_centres`), in
+    chunks of ``chunk`` regions at once.
 
     Returns
     -------
@@ -213,8 +217,35 @@ def kkt_residuals(problem: MPQP, partition: Partition) -> tuple[np.ndarray, int]
     """
     N = len(partition)
     out = np.zeros(N)
-    for r in range(N):
-        reg = partition.region(r)
-        theta = reg.centre
-        out[r] = kkt_residual(problem, theta, reg.evaluate(theta), reg.active_set, reg.multipliers(theta))
+    H, G, F, f, S, w = problem.H, problem.G, problem.F, problem.f, problem.S, problem.w
+    absG = np.abs(G)
+    offsets = partition.active_offsets
+    for lo in range(0, N, chunk):
+        hi = min(N, lo + chunk)
+        c = partition.centres_unit[lo:hi]
+        laws = partition.laws_unit[lo:hi]
+        z = np.einsum("pij,pj->pi", laws[:, :, :-1], c) + laws[:, :, -1]
+        theta = partition.normalization.from_unit(c)
+        q = f + theta @ F.T
+        Hz = z @ H.T
+        a_lo, a_hi = int(offsets[lo]), int(offsets[hi])
+        act = partition.active_indices[a_lo:a_hi]
+        lam = partition.lambda_centres[a_lo:a_hi]
+        owner = np.repeat(np.arange(hi - lo), np.diff(offsets[lo : hi + 1]))
+        GtLam = np.zeros_like(z)
+        np.add.at(GtLam, owner, G[act] * lam[:, None])
+        scale = 1.0 + np.abs(Hz).max(axis=1) + np.abs(q).max(axis=1) + np.abs(GtLam).max(axis=1)
+        res = np.abs(Hz + q + GtLam).max(axis=1) / scale
+        if G.shape[0]:
+            rhs = w + theta @ S.T
+            slack = rhs - z @ G.T
+            row_scale = 1.0 + np.abs(rhs) + np.abs(z) @ absG.T
+            res = np.maximum(res, np.max(np.maximum(-slack, 0.0) / row_scale, axis=1))
+            if act.size:
+                tight = np.abs(slack[owner, act]) / row_scale[owner, act]
+                lam_scale = np.zeros(hi - lo)
+                np.maximum.at(lam_scale, owner, np.abs(lam))
+                negative = np.maximum(-lam, 0.0) / (1.0 + lam_scale[owner])
+                np.maximum.at(res, owner, np.maximum(tight, negative))
+        out[lo:hi] = res
     return out, (int(np.argmax(out)) if N else -1)

@@ -189,7 +189,7 @@ def primal_laws(
     work = np.zeros(lib.mpt_primal_work_doubles(nz, k, dual.n))
     iwork = np.zeros(nz + k + 1, dtype=np.intc)
     status = lib.mpt_primal_laws(
-        problem, k, native.ptr(idx, native.ctypes.c_int), int(steps), native.ptr(z), native.ptr(lam),
+        problem, k, native.ptr(idx, native.ctypes.c_int), int(steps), None, native.ptr(z), native.ptr(lam), None,
         native.ptr(work), native.ptr(iwork, native.ctypes.c_int),
     )  # fmt: skip
     return None if status != 0 else (z, lam)
@@ -252,14 +252,14 @@ class CandidateBatch:
     radii : (c,) ndarray
     rows : list of (q_i, n + 1) ndarray or None
         Normalised half-spaces ``[a, b]`` (``a' vartheta <= b``) of full regions.
-    witnesses : list of (q_i, n) ndarray or None
-        For each row of a full region, a point just beyond that facet and
-        inside the other half-spaces (probe points of the coverage repair).
     row_ids : list of (q_i,) int ndarray or None
         Row identifiers: ``< m`` a constraint (multiplier row if active, slack
         row otherwise), ``m + j`` the upper and ``m + n + j`` the lower box face.
     lambdas, laws : list of ndarray or None
         Multiplier law ``(|A|, n + 1)`` and optimiser law ``(n_z, n + 1)`` of full regions.
+    lambda_centres : list of (|A|,) ndarray or None
+        The multipliers at the Chebyshev centre, solved there (one more right-hand
+        side of the KKT solve), not evaluated from the law.
     aux : list of tuple of int
         For full regions: constraint rows identical to a kept facet (the walk
         crosses them as well); for WEAK candidates: the identically-zero rows
@@ -274,9 +274,9 @@ class CandidateBatch:
     centres: np.ndarray
     radii: np.ndarray
     rows: list
-    witnesses: list
     row_ids: list
     lambdas: list
+    lambda_centres: list
     laws: list
     aux: list
     stats: np.ndarray
@@ -308,8 +308,8 @@ class Evaluator:
         n_rows = np.zeros(c, dtype=np.intc)
         row_ids = np.zeros((c, R), dtype=np.intc)
         rows = np.zeros((c, R, n1))
-        witness = np.zeros((c, R, n))
         lams = np.zeros((c, nz, n1))
+        lam_centres = np.zeros((c, nz))
         zs = np.zeros((c, nz, n1))
         n_aux = np.zeros(c, dtype=np.intc)
         aux = np.zeros((c, R), dtype=np.intc)
@@ -319,25 +319,27 @@ class Evaluator:
             (FLAG_MINIMAL if minimal else 0) | (FLAG_PRIMAL_LAWS if PRIMAL_LAWS else 0),
             native.ptr(status, native.ctypes.c_int), native.ptr(centres), native.ptr(radii),
             native.ptr(n_rows, native.ctypes.c_int), native.ptr(row_ids, native.ctypes.c_int), native.ptr(rows),
-            native.ptr(witness), native.ptr(lams), native.ptr(zs), native.ptr(n_aux, native.ctypes.c_int), native.ptr(aux, native.ctypes.c_int),
+            native.ptr(lams), native.ptr(lam_centres), native.ptr(zs), native.ptr(n_aux, native.ctypes.c_int), native.ptr(aux, native.ctypes.c_int),
             native.ptr(self._dwork), native.ptr(self._iwork, native.ctypes.c_int),
             native.ptr(stats, native.ctypes.c_longlong),
         )  # fmt: skip
         out_rows: list = [None] * c
-        out_wit: list = [None] * c
         out_ids: list = [None] * c
         out_lams: list = [None] * c
+        out_lamc: list = [None] * c
         out_laws: list = [None] * c
         for i in np.flatnonzero(status == CandidateStatus.FULL):
             q = int(n_rows[i])
             k = len(active_sets[i])
             out_rows[i] = rows[i, :q].copy()
-            out_wit[i] = witness[i, :q].copy()
             out_ids[i] = row_ids[i, :q].copy()
             out_lams[i] = lams[i, :k].copy()
+            out_lamc[i] = lam_centres[i, :k].copy()
             out_laws[i] = zs[i].copy()
         out_aux = [tuple(int(j) for j in aux[i, : n_aux[i]]) for i in range(c)]
-        return CandidateBatch(status, centres, radii, out_rows, out_wit, out_ids, out_lams, out_laws, out_aux, stats)
+        return CandidateBatch(
+            status, centres, radii, out_rows, out_ids, out_lams, out_lamc, out_laws, out_aux, stats
+        )
 
 
 _worker_cache = threading.local()

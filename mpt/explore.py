@@ -33,6 +33,7 @@ from mpt.partition import Partition, SolveStats
 from mpt.problem import MPQP
 from mpt.settings import SolverSettings
 from mpt.status import CandidateStatus, SolveStatus
+from mpt.store import GrowableArray, RegionStore
 
 _PENDING = -1
 
@@ -99,17 +100,8 @@ class _Exploration:
         self.unresolved = 0
         self.small_facets = 0
         self.boundary_facets = 0
-        # region storage
-        self.masks: list[int] = []
-        self.active: list[tuple[int, ...]] = []
-        self.centres: list[np.ndarray] = []
-        self.radii: list[float] = []
-        self.rows: list[np.ndarray] = []
-        self.witnesses: list[np.ndarray | None] = []  # probe points, dropped after the repair
-        self.row_ids: list[np.ndarray] = []
-        self.lambdas: list[np.ndarray] = []
-        self.laws: list[np.ndarray] = []
-        self.facet_keys: list[np.ndarray] = []  # hyperplane keys of the regions' rows, filled by the repair
+        self.store = RegionStore(self.n, self.n_z)
+        self.facet_keys = GrowableArray((), np.int64, 16384)  # hyperplane keys of the stored rows, filled by the repair
         self._oracle: QPOracle | None = None
         self._farkas: tuple[int, np.ndarray, np.ndarray] | None = None  # region, its dependency coefficients
 
@@ -126,19 +118,17 @@ class _Exploration:
             status = self._drain()
             if status != SolveStatus.SOLVED or not self.settings.coverage_repair:
                 break
-            before = len(self.masks)
+            before = len(self.store)
             self._repair(repaired_upto)
-            for r in range(repaired_upto, before):
-                self.witnesses[r] = None
             repaired_upto = before
             if not self.queue:
                 break
-        if status == SolveStatus.SOLVED and not self.masks:
+        if status == SolveStatus.SOLVED and not len(self.store):
             status = SolveStatus.INFEASIBLE
         return self._partition(status, time.perf_counter() - t0)
 
     def _limit_status(self) -> SolveStatus | None:
-        if self.settings.max_regions is not None and len(self.masks) >= self.settings.max_regions:
+        if self.settings.max_regions is not None and len(self.store) >= self.settings.max_regions:
             return SolveStatus.REGION_LIMIT
         if self.deadline is not None and time.perf_counter() > self.deadline:
             return SolveStatus.TIME_LIMIT
@@ -156,7 +146,7 @@ class _Exploration:
             for i, mask in enumerate(batch):
                 self._handle(mask, results, i)
             if self.settings.progress is not None:
-                self.settings.progress(len(self.masks), len(self.seen), len(self.queue), time.perf_counter() - self.t0)
+                self.settings.progress(len(self.store), len(self.seen), len(self.queue), time.perf_counter() - self.t0)
         return SolveStatus.SOLVED
 
     # -- evaluation -------------------------------------------------------------
@@ -217,15 +207,10 @@ class _Exploration:
                     self._push(mask | (1 << j))
 
     def _store(self, mask: int, res: CandidateBatch, i: int) -> None:
-        self.masks.append(mask)
-        self.active.append(_indices(mask))
-        self.centres.append(res.centres[i].copy())
-        self.radii.append(float(res.radii[i]))
-        self.rows.append(res.rows[i])
-        self.witnesses.append(res.witnesses[i])
-        self.row_ids.append(res.row_ids[i])
-        self.lambdas.append(res.lambdas[i])
-        self.laws.append(res.laws[i])
+        self.store.append(
+            mask, _indices(mask), res.centres[i], float(res.radii[i]), res.rows[i], res.row_ids[i],
+            res.lambdas[i], res.lambda_centres[i], res.laws[i],
+        )  # fmt: skip
 
     # -- start and repair -------------------------------------------------------
     def oracle(self) -> QPOracle:
@@ -281,14 +266,16 @@ class _Exploration:
         the canonical one), the linearly independent subsets of the rows tight
         there are evaluated and those whose region holds the point are queued.
         """
-        index = {mask: r for r, mask in enumerate(self.masks)}
+        store = self.store
+        index = {mask: r for r, mask in enumerate(store.masks)}
         self._key_new_regions()
-        across = _HyperplaneIndex(self.facet_keys)
+        across = _HyperplaneIndex(self.facet_keys.view, store.row_offsets.view)
         pending: list[np.ndarray] = []
-        for r in range(start, len(self.masks)):
-            mask = self.masks[r]
-            ids = self.row_ids[r]
-            lo, hi = across.spans(-self.facet_keys[r])  # per facet: the regions facing it on its hyperplane
+        for r in range(start, len(store)):
+            mask = store.masks[r]
+            ids = store.row_ids(r)
+            row_lo, row_hi = store.span(r)
+            lo, hi = across.spans(-self.facet_keys.view[row_lo:row_hi])  # per facet: the regions facing it
             for j, rid in enumerate(ids):
                 if rid >= self.m:
                     continue
@@ -310,7 +297,7 @@ class _Exploration:
                     continue
                 if np.any(np.abs(point) > 1.0):
                     continue  # the facet lies on the box boundary: nothing beyond it to cover
-                if any(self._contains(f, point) for f in family) or any(self._contains(f, point) for f in opposite):
+                if any(store.contains(f, point, self.tol.facet) for f in (*family, *opposite)):
                     continue
                 pending.append(point)
         unlocated = []
@@ -322,7 +309,7 @@ class _Exploration:
             if new not in self.seen:
                 self.repair_regions += 1
                 self._push(new)
-            elif not (new in index and self._contains(index[new], point)):
+            elif not (new in index and store.contains(index[new], point, self.tol.facet)):
                 unlocated.append(point)
         if not unlocated:
             return
@@ -331,30 +318,18 @@ class _Exploration:
             if not self._resolve_degenerate(point):
                 self.unresolved += 1
 
-    def _key_new_regions(self, chunk: int = 4096) -> None:
-        """Extend :attr:`facet_keys` to every stored region (vectorised over chunks of regions)."""
-        for lo in range(len(self.facet_keys), len(self.rows), chunk):
-            rows = self.rows[lo : lo + chunk]
-            keys = _hyperplane_keys(np.concatenate(rows))
-            self.facet_keys.extend(np.split(keys, np.cumsum([len(r) for r in rows])[:-1]))
+    def _key_new_regions(self, chunk: int = 65536) -> None:
+        """Extend :attr:`facet_keys` to every stored row (vectorised over chunks of rows)."""
+        A, b = self.store.A.view, self.store.b.view
+        for lo in range(len(self.facet_keys), len(b), chunk):
+            self.facet_keys.extend(_hyperplane_keys(A[lo : lo + chunk], b[lo : lo + chunk]))
 
     def _locate_stored(self, points: np.ndarray) -> np.ndarray:
         """First stored region holding each point (within the facet tolerance), -1 if none."""
         from mpt import native
 
-        rows = np.ascontiguousarray(np.concatenate(self.rows))
-        A = np.ascontiguousarray(rows[:, :-1])
-        b = np.ascontiguousarray(rows[:, -1])
-        offsets = np.concatenate([[0], np.cumsum([len(r) for r in self.rows])]).astype(np.longlong)
-        X = np.ascontiguousarray(points, dtype=float)
-        first = np.empty(len(X), dtype=np.intc)
-        inner = np.empty(len(X), dtype=np.intc)
-        native.library().mpt_locate(
-            self.n, len(self.rows), native.ptr(offsets, native.ctypes.c_longlong), native.ptr(A), native.ptr(b),
-            len(X), native.ptr(X), self.tol.facet, self.tol.facet,
-            native.ptr(first, native.ctypes.c_int), native.ptr(inner, native.ctypes.c_int),
-        )  # fmt: skip
-        return first
+        store, tol = self.store, self.tol.facet
+        return native.locate(store.row_offsets.view, store.A.view, store.b.view, points, tol, tol)[0]
 
     def _resolve_degenerate(self, point: np.ndarray, max_subsets: int = 4096) -> bool:
         """Queue the linearly independent subsets of the rows tight at ``point`` whose region holds it."""
@@ -395,7 +370,7 @@ class _Exploration:
         the slack of row ``i`` along the region's law, which is negative beyond the facet: no ``z``
         is feasible there (the multipliers ``y_i = 1``, ``y_j = -alpha_j`` certify it).
         """
-        active = self.active[r]
+        active = self.store.active_set(r)
         if not active or i in active:
             return False
         if self._farkas is None or self._farkas[0] != r:  # every row at once for region r (facets come by region)
@@ -411,29 +386,12 @@ class _Exploration:
         return bool(np.all(a <= FARKAS_RESIDUAL * max(1.0, float(np.max(np.abs(a))))))
 
     def _probe_point(self, r: int, j: int) -> np.ndarray | None:
-        """The kernel's witness beyond facet ``j`` of region ``r`` if usable, else one computed here."""
-        rows = self.rows[r]
-        w = self.witnesses[r][j] if self.witnesses[r] is not None else None
-        if w is not None and np.all(np.isfinite(w)):
-            excess = rows[:, :-1] @ w - rows[:, -1]
-            others = np.delete(excess, j)
-            if excess[j] > 5 * self.tol.facet and (others.size == 0 or others.max() < -self.tol.facet):
-                return w
-        return _beyond_facet(rows, j, self.centres[r], self.tol.facet)
-
-    def _contains(self, r: int, point: np.ndarray) -> bool:
-        rows = self.rows[r]
-        return bool(np.all(rows[:, :-1] @ point <= rows[:, -1] + self.tol.facet))
+        """A point just beyond facet ``j`` of region ``r`` (:func:`_beyond_facet`)."""
+        A, b = self.store.halfspaces(r)
+        return _beyond_facet(np.column_stack([A, b]), j, self.store.centre(r), self.tol.facet)
 
     # -- result ---------------------------------------------------------------
     def _partition(self, status: SolveStatus, elapsed: float) -> Partition:
-        N = len(self.masks)
-        n, n_z = self.n, self.n_z
-        q = np.array([len(r) for r in self.rows], dtype=np.int64)
-        k = np.array([len(a) for a in self.active], dtype=np.int64)
-        row_offsets = np.concatenate([[0], np.cumsum(q)]).astype(np.int64)
-        active_offsets = np.concatenate([[0], np.cumsum(k)]).astype(np.int64)
-        rows = np.concatenate(self.rows) if N else np.zeros((0, n + 1))
         stats = SolveStats(
             solve_time=elapsed,
             candidates=sum(self.status_counts.values()),
@@ -448,21 +406,13 @@ class _Exploration:
             boundary_facets=self.boundary_facets,
             rounds=self.rounds,
         )
+        self.seen.clear()  # the explored-set map is not part of the result: free it before the arrays settle
         return Partition(
             problem=self.problem,
             normalization=self.norm,
             status=status,
             tolerances=self.tol,
-            active_offsets=active_offsets,
-            active_indices=np.array([i for a in self.active for i in a], dtype=np.int32),
-            row_offsets=row_offsets,
-            A_unit=np.ascontiguousarray(rows[:, :n]),
-            b_unit=np.ascontiguousarray(rows[:, n]),
-            facet_ids=np.concatenate(self.row_ids).astype(np.int32) if N else np.zeros(0, dtype=np.int32),
-            centres_unit=np.array(self.centres).reshape(N, n),
-            radii=np.array(self.radii, dtype=float),
-            laws_unit=np.array(self.laws).reshape(N, n_z, n + 1),
-            lambdas_unit=np.concatenate(self.lambdas).reshape(-1, n + 1) if N else np.zeros((0, n + 1)),
+            **self.store.finish(),
             stats=stats,
         )
 
@@ -489,9 +439,9 @@ def _concatenate(batches: list[CandidateBatch]) -> CandidateBatch:
         centres=np.concatenate([b.centres for b in batches]),
         radii=np.concatenate([b.radii for b in batches]),
         rows=[r for b in batches for r in b.rows],
-        witnesses=[r for b in batches for r in b.witnesses],
         row_ids=[r for b in batches for r in b.row_ids],
         lambdas=[r for b in batches for r in b.lambdas],
+        lambda_centres=[r for b in batches for r in b.lambda_centres],
         laws=[r for b in batches for r in b.laws],
         aux=[r for b in batches for r in b.aux],
         stats=np.sum([b.stats for b in batches], axis=0),
@@ -507,28 +457,31 @@ HYPERPLANE_GRID = 2.0**-20
 _KEY_MULTIPLIERS = np.random.default_rng(20261212).integers(1, 2**62, size=64, dtype=np.int64) | 1
 
 
-def _hyperplane_keys(rows: np.ndarray) -> np.ndarray:
-    """64-bit keys of half-space rows ``(q, n + 1)``: equal for rows equal on :data:`HYPERPLANE_GRID`.
+def _hyperplane_keys(A: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """64-bit keys of half-space rows ``A x <= b`` (``(q, n)``, ``(q,)``): equal for rows equal on :data:`HYPERPLANE_GRID`.
 
     Odd in the row (``key(-row) == -key(row)``, as rounding is symmetric), so the regions on the
     other side of a facet are looked up under the negated key. Rows that differ by rounding noise
     can straddle a grid line and get different keys: a key match is a hint, never a proof (the
     repair checks containment; a miss only costs an online solve).
     """
-    grid = np.rint(rows / HYPERPLANE_GRID).astype(np.int64)
+    n = A.shape[1]
+    grid_a = np.rint(A / HYPERPLANE_GRID).astype(np.int64)
+    grid_b = np.rint(b / HYPERPLANE_GRID).astype(np.int64)
     with np.errstate(over="ignore"):
-        return grid @ _KEY_MULTIPLIERS[: rows.shape[1]]  # wraps around: a hash
+        return grid_a @ _KEY_MULTIPLIERS[:n] + grid_b * _KEY_MULTIPLIERS[n]  # wraps around: a hash
 
 
 class _HyperplaneIndex:
-    """The stored regions by the hyperplane keys of their rows (sorted keys, searched)."""
+    """The stored regions by the hyperplane keys of their rows (sorted keys, searched).
 
-    def __init__(self, keys: list[np.ndarray]) -> None:
-        counts = np.array([k.size for k in keys], dtype=np.int64)
-        flat = np.concatenate(keys) if keys else np.zeros(0, dtype=np.int64)
-        owner = np.repeat(np.arange(len(keys), dtype=np.int64), counts)
-        order = np.argsort(flat, kind="stable")
-        self.keys, self.owner = flat[order], owner[order]
+    ``keys`` holds one key per stored row, region ``r``'s rows at ``row_offsets[r]:row_offsets[r + 1]``.
+    """
+
+    def __init__(self, keys: np.ndarray, row_offsets: np.ndarray) -> None:
+        owner = np.repeat(np.arange(len(row_offsets) - 1, dtype=np.int64), np.diff(row_offsets))
+        order = np.argsort(keys, kind="stable")
+        self.keys, self.owner = keys[order], owner[order]
 
     def spans(self, keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """For each key, the range ``[lo, hi)`` of :attr:`owner` holding the regions with a row of that key."""

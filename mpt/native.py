@@ -18,6 +18,8 @@ import tempfile
 import threading
 from pathlib import Path
 
+import numpy as np
+
 SOURCE_DIR = Path(__file__).resolve().parent / "_native"
 SOURCES = ("lp.c", "kkt.c", "mpqp.c", "tree.c")
 HEADERS = ("mpt_kernels.h",)
@@ -172,7 +174,8 @@ def _declare(lib: ctypes.CDLL) -> None:
     lib.mpt_primal_work_doubles.argtypes = [ctypes.c_int, ctypes.c_int, ctypes.c_int]
     lib.mpt_primal_laws.restype = ctypes.c_int
     lib.mpt_primal_laws.argtypes = [
-        ctypes.POINTER(Problem), ctypes.c_int, c_int_p, ctypes.c_int, c_double_p, c_double_p, c_double_p, c_int_p,
+        ctypes.POINTER(Problem), ctypes.c_int, c_int_p, ctypes.c_int, c_double_p, c_double_p, c_double_p,
+        c_double_p, c_double_p, c_int_p,
     ]  # fmt: skip
     lib.mpt_region_support.restype = None
     lib.mpt_region_support.argtypes = [
@@ -194,3 +197,57 @@ def _declare(lib: ctypes.CDLL) -> None:
 def ptr(array, ctype=ctypes.c_double):
     """A ctypes pointer to the data of a C-contiguous numpy array (kept alive by the caller)."""
     return array.ctypes.data_as(ctypes.POINTER(ctype))
+
+
+LOCATE_THREADS_MIN_WORK = 10**8
+"""Region-point pairs above which :func:`locate` splits the points over threads (one per core)."""
+
+
+def locate(offsets, A, b, points, tol_out: float, tol_in: float):
+    """Sequential search over polytopes (:c:func:`mpt_locate`): first region and strict-interior count per point.
+
+    Parameters
+    ----------
+    offsets : (N + 1,) int array_like
+        Region ``r``'s rows are ``A[offsets[r]:offsets[r + 1]]``, ``b[...]``.
+    A : (rows, n) ndarray
+    b : (rows,) ndarray
+    points : (P, n) ndarray
+    tol_out, tol_in : float
+        A point is in a region within ``tol_out`` of every row, strictly inside by ``tol_in``.
+
+    Returns
+    -------
+    first : (P,) intc ndarray
+        Lowest region holding each point, -1 if none.
+    inner : (P,) intc ndarray
+        Number of regions holding it with margin ``tol_in``.
+
+    Large searches (more than :data:`LOCATE_THREADS_MIN_WORK` pairs) run on one thread per core
+    (the kernel releases the interpreter while it runs); the result does not depend on it.
+    """
+    from concurrent.futures import ThreadPoolExecutor
+
+    lib = library()
+    offsets = np.ascontiguousarray(offsets, dtype=np.longlong)
+    A = np.ascontiguousarray(A, dtype=np.float64)
+    b = np.ascontiguousarray(b, dtype=np.float64)
+    X = np.ascontiguousarray(points, dtype=np.float64)
+    n_regions, P, n = offsets.shape[0] - 1, X.shape[0], A.shape[1]
+    first = np.empty(P, dtype=np.intc)
+    inner = np.empty(P, dtype=np.intc)
+
+    def run(lo: int, hi: int) -> None:
+        lib.mpt_locate(
+            n, n_regions, ptr(offsets, ctypes.c_longlong), ptr(A), ptr(b), hi - lo, ptr(X[lo:hi]), tol_out, tol_in,
+            ptr(first[lo:hi], ctypes.c_int), ptr(inner[lo:hi], ctypes.c_int),
+        )  # fmt: skip
+
+    threads = min(os.cpu_count() or 1, P) if n_regions * P > LOCATE_THREADS_MIN_WORK else 1
+    if threads <= 1:
+        run(0, P)
+    else:
+        bounds = np.linspace(0, P, threads + 1).astype(int)
+        with ThreadPoolExecutor(threads) as pool:
+            list(pool.map(run, bounds[:-1], bounds[1:]))
+    return first, inner

@@ -103,6 +103,12 @@ class Partition:
         Optimiser laws ``z = laws_unit[r] @ [vartheta; 1]``.
     lambdas_unit : (sum |A_r|, n_free + 1) ndarray
         Multiplier laws, aligned with ``active_indices``.
+    lambda_centres : (sum |A_r|,) ndarray, optional
+        The multipliers at each region's Chebyshev centre, solved there by the
+        solver (not evaluated from the law: in a thin region the law can be steep,
+        and its rounded coefficients lose ``eps |law| |theta|`` to cancellation);
+        :meth:`CriticalRegion.multipliers` evaluates the law about the centre from
+        them. Default: the laws evaluated at the centres.
     stats : SolveStats
     """
 
@@ -120,6 +126,7 @@ class Partition:
     radii: np.ndarray
     laws_unit: np.ndarray
     lambdas_unit: np.ndarray
+    lambda_centres: np.ndarray | None = None
     stats: SolveStats = field(default_factory=SolveStats)
 
     def __post_init__(self) -> None:
@@ -140,8 +147,14 @@ class Partition:
                 raise ValueError(f"Partition.{name} has an inconsistent shape {getattr(self, name).shape}")
         if N and (self.row_offsets[-1] != self.A_unit.shape[0] or self.active_offsets[-1] != self.active_indices.shape[0]):
             raise ValueError("Partition offsets do not match the stored rows")
+        if self.lambda_centres is None:  # the laws evaluated at the centres
+            owner = np.repeat(np.arange(N), np.diff(self.active_offsets))
+            at_centre = np.einsum("ij,ij->i", self.lambdas_unit[:, :-1], self.centres_unit[owner])
+            object.__setattr__(self, "lambda_centres", at_centre + self.lambdas_unit[:, -1])
+        elif np.shape(self.lambda_centres) != (self.active_indices.shape[0],):
+            raise ValueError(f"Partition.lambda_centres has an inconsistent shape {np.shape(self.lambda_centres)}")
         for name in ("active_offsets", "active_indices", "row_offsets", "A_unit", "b_unit", "facet_ids",
-                     "centres_unit", "radii", "laws_unit", "lambdas_unit"):  # fmt: skip
+                     "centres_unit", "radii", "laws_unit", "lambdas_unit", "lambda_centres"):  # fmt: skip
             getattr(self, name).setflags(write=False)
 
     # -- size -----------------------------------------------------------------
@@ -180,6 +193,7 @@ class Partition:
             k=k,
             L=L,
             l=l,
+            lambda_centre=self.lambda_centres[alo:ahi].copy(),
             centre=norm.from_unit(self.centres_unit[r]),
             radius=float(self.radii[r]),
             facet_ids=self.facet_ids[lo:hi].copy(),
@@ -249,17 +263,9 @@ class Partition:
         inner = np.zeros(N, dtype=np.intc)
         idx = np.flatnonzero(inside)
         if idx.size and len(self):
-            X = np.ascontiguousarray(self.normalization.to_unit(batch[idx]))
-            f = np.empty(idx.size, dtype=np.intc)
-            c = np.empty(idx.size, dtype=np.intc)
-            offsets = np.ascontiguousarray(self.row_offsets, dtype=np.longlong)
-            lib = native.library()
-            lib.mpt_locate(
-                self.normalization.n_free, len(self), native.ptr(offsets, native.ctypes.c_longlong),
-                native.ptr(np.ascontiguousarray(self.A_unit)), native.ptr(np.ascontiguousarray(self.b_unit)),
-                idx.size, native.ptr(X), self.tolerances.facet,
-                self.tolerances.facet if inner_tol is None else inner_tol,
-                native.ptr(f, native.ctypes.c_int), native.ptr(c, native.ctypes.c_int),
+            f, c = native.locate(
+                self.row_offsets, self.A_unit, self.b_unit, self.normalization.to_unit(batch[idx]),
+                self.tolerances.facet, self.tolerances.facet if inner_tol is None else inner_tol,
             )  # fmt: skip
             first[idx] = f
             inner[idx] = c

@@ -108,19 +108,8 @@ class ReducedPartition:
         """
         from mpt import native
 
-        unit = np.ascontiguousarray(np.atleast_2d(unit), dtype=float)
-        rows = np.ascontiguousarray(self.all_halfspaces())
-        A = np.ascontiguousarray(rows[:, :-1])
-        b = np.ascontiguousarray(rows[:, -1])
-        first = np.empty(unit.shape[0], dtype=np.intc)
-        inner = np.empty(unit.shape[0], dtype=np.intc)
-        offsets = np.ascontiguousarray(self.region_offsets, dtype=np.longlong)
-        native.library().mpt_locate(
-            self.n_theta, self.n_regions, native.ptr(offsets, native.ctypes.c_longlong), native.ptr(A),
-            native.ptr(b), unit.shape[0], native.ptr(unit), tol, tol,
-            native.ptr(first, native.ctypes.c_int), native.ptr(inner, native.ctypes.c_int),
-        )  # fmt: skip
-        return first
+        rows = self.all_halfspaces()
+        return native.locate(self.region_offsets, rows[:, :-1], rows[:, -1], np.atleast_2d(unit), tol, tol)[0]
 
     def evaluate(self, laws: np.ndarray, unit: np.ndarray) -> np.ndarray:
         """Evaluate per-output laws ``laws[i, j]`` at ``unit[i]`` (NaN where negative), shape ``(P, n_out)``.

@@ -32,6 +32,8 @@ class CriticalRegion:
     L : (len(active_set), n_theta) ndarray
         Multiplier law of the active rows.
     l : (len(active_set),) ndarray
+    lambda_centre : (len(active_set),) ndarray
+        The multipliers at ``centre`` (solved there by the solver).
     centre : (n_theta,) ndarray
         Chebyshev centre.
     radius : float
@@ -50,12 +52,13 @@ class CriticalRegion:
     k: np.ndarray
     L: np.ndarray
     l: np.ndarray
+    lambda_centre: np.ndarray
     centre: np.ndarray
     radius: float
     facet_ids: np.ndarray
 
     def __post_init__(self) -> None:
-        for name in ("A", "b", "K", "k", "L", "l", "centre", "facet_ids"):
+        for name in ("A", "b", "K", "k", "L", "l", "lambda_centre", "centre", "facet_ids"):
             getattr(self, name).setflags(write=False)
 
     def contains(self, theta: np.ndarray, tol: float = 1e-8) -> bool:
@@ -69,5 +72,10 @@ class CriticalRegion:
         return self.K @ np.asarray(theta, dtype=float) + self.k
 
     def multipliers(self, theta: np.ndarray) -> np.ndarray:
-        """The multipliers of the active rows at ``theta``."""
-        return self.L @ np.asarray(theta, dtype=float) + self.l
+        """The multipliers of the active rows at ``theta``: ``lambda_centre + L (theta - centre)``.
+
+        The same affine law as ``L theta + l``, evaluated about the centre: in a
+        thin region the law can be steep, and ``L theta + l`` then cancels to
+        ``eps |L| |theta|``, where the centred form errs by ``eps |L| |theta - centre|``.
+        """
+        return self.lambda_centre + self.L @ (np.asarray(theta, dtype=float) - self.centre)

@@ -108,15 +108,15 @@ static int drop_cut_vertices(int n, int n_vert, double *xw, int *Ww, int *Wn, do
 
 /* Remove redundant rows of {a'x <= b} (R rows, unit norm, n columns); the point xc
  * is strictly interior.  keep[i] is set to 1 for the rows that remain. */
-/* PROBE_DEPTH: how far beyond a facet (normalised distance) its witness point is placed */
+/* PROBE_DEPTH: an LP that reaches this far beyond a row (normalised distance) has shown it a facet */
 #define PROBE_DEPTH 1e-7
 
 /* Ray from the interior point xc along u: the first row (among those with cand[j]) it crosses, its
  * crossing parameter t1 and the next one t2 (INFINITY if none).  Returns -1 if it crosses none. */
 static int ray_first_hit(int R, int n, const double *A, const double *slack, const unsigned char *cand,
-                         const double *u, double *t1, double *t2, double *ad_first) {
+                         const double *u, double *t1, double *t2) {
     int first = -1;
-    double best = INFINITY, second = INFINITY, adf = 0.0;
+    double best = INFINITY, second = INFINITY;
     for (int j = 0; j < R; ++j) {
         if (!cand[j]) continue;
         double ad = vdot(A + (size_t)j * n, u, n);
@@ -126,14 +126,12 @@ static int ray_first_hit(int R, int n, const double *A, const double *slack, con
             second = best;
             best = t;
             first = j;
-            adf = ad;
         } else if (t < second) {
             second = t;
         }
     }
     *t1 = best;
     *t2 = second;
-    *ad_first = adf;
     return first;
 }
 
@@ -141,9 +139,9 @@ static int ray_first_hit(int R, int n, const double *A, const double *slack, con
  * undecided row i, an LP over the facets found so far (plus row i, relaxed by 1) either proves i
  * redundant or reaches a point beyond it; the ray from the interior point xc to that point then
  * crosses a facet first, which joins the LP rows.  LPs stay as small as the facet set.  keep[i] = 1
- * for the rows that remain; witness[i] is a point PROBE_DEPTH beyond facet i inside the others. */
+ * for the rows that remain. */
 static void remove_redundant(const mpt_problem *P, int R, const double *A, const double *b, const double *xc,
-                             const int *order, unsigned char *skip, int *keep, int *alias, double *x, double *witness,
+                             const int *order, unsigned char *skip, int *keep, int *alias, double *x,
                              double *bb, double *slack, double *u, unsigned char *cand, double *xw, int *Ww,
                              int *Wn, double *QLw, double *dwork, int *iwork, long long *stats) {
     int n = P->n;
@@ -219,8 +217,8 @@ static void remove_redundant(const mpt_problem *P, int R, const double *A, const
             /* x lies beyond row i and inside every facet found: shoot from xc towards it */
             for (int k = 0; k < n; ++k) u[k] = x[k] - xc[k];
             for (int j = 0; j < R; ++j) cand[j] = state[j] == UNKNOWN;
-            double t1, t2, adf;
-            int f = ray_first_hit(R, n, A, slack, cand, u, &t1, &t2, &adf);
+            double t1, t2;
+            int f = ray_first_hit(R, n, A, slack, cand, u, &t1, &t2);
             if (f < 0 || t2 - t1 <= 1e-12 * (t1 > 1.0 ? t1 : 1.0)) {
                 /* no clean first crossing (ties through a lower-dimensional face): decide i by an LP
                  * over every row not known redundant */
@@ -237,20 +235,12 @@ static void remove_redundant(const mpt_problem *P, int R, const double *A, const
                     state[i] = FACET;
                     n_vert = drop_cut_vertices(n, n_vert, xw, Ww, Wn, QLw, a, b[i]);
                     next_vert = 0;
-                    double ac = vdot(a, xc, n), sc = 1.0;
-                    if (obj > b[i] + PROBE_DEPTH && obj > ac) sc = (b[i] + PROBE_DEPTH - ac) / (obj - ac);
-                    double *wi = witness + (size_t)i * n;
-                    for (int k = 0; k < n; ++k) wi[k] = xc[k] + sc * (x[k] - xc[k]);
                 }
                 break;
             }
             state[f] = FACET;
             n_vert = drop_cut_vertices(n, n_vert, xw, Ww, Wn, QLw, A + (size_t)f * n, b[f]);
             next_vert = 0;
-            double step = PROBE_DEPTH / adf, room = 0.5 * (t2 - t1);
-            double t = t1 + (step < room ? step : room);
-            double *wf = witness + (size_t)f * n;
-            for (int k = 0; k < n; ++k) wf[k] = xc[k] + t * u[k];
             if (f == i) break;
         }
     }
@@ -276,8 +266,9 @@ static int lex_sign(int k, const int *as, const double *coef, int extra) {
 }
 
 static int evaluate_one(const mpt_problem *P, int k, const int *as, int flags, double *centre, double *radius,
-                        int *n_rows, int *row_ids, double *rows_out, double *witness_out, double *lam, double *z,
-                        int *n_aux, int *aux, double *dwork, int *iwork, long long *stats) {
+                        int *n_rows, int *row_ids, double *rows_out, double *lam,
+                        double *lam_centre, double *z, int *n_aux, int *aux, double *dwork, int *iwork,
+                        long long *stats) {
     const int m = P->m, n = P->n, nz = P->nz, R = ROWS(P), n1 = n + 1, K = nz + 1;
     double *Lc = dwork;                  /* K x K  M_AS = L Q */
     double *Ut = Lc + (size_t)K * K;     /* K x K  (L')^-1, upper triangular */
@@ -492,7 +483,7 @@ static int evaluate_one(const mpt_problem *P, int k, const int *as, int flags, d
         int o = 0;
         for (int i = nv - 2 * n; i < nv; ++i) order[o++] = i;
         for (int i = 0; i < nv - 2 * n; ++i) order[o++] = i;
-        remove_redundant(P, nv, NA, Nb, centre, order, skip, keep, alias, xp, CA, Cb, scratch, scratch + R,
+        remove_redundant(P, nv, NA, Nb, centre, order, skip, keep, alias, xp, Cb, scratch, scratch + R,
                          cand, warm_x, warm_w, warm_n, warm_f, lpw, lpi, stats);
         /* constraint rows identical to a kept constraint facet: the walk crosses them too */
         for (int j = 0; j < nv; ++j) {
@@ -507,22 +498,25 @@ static int evaluate_one(const mpt_problem *P, int k, const int *as, int flags, d
         double *ro = rows_out + (size_t)q * n1;
         for (int c = 0; c < n; ++c) ro[c] = NA[(size_t)i * n + c];
         ro[n] = Nb[i];
-        if (witness_out) {
-            double *wo = witness_out + (size_t)q * n;
-            for (int c = 0; c < n; ++c) wo[c] = (flags & EVAL_MINIMAL) ? CA[(size_t)i * n + c] : NAN;
-        }
         ++q;
     }
     *n_rows = q;
-    if (flags & EVAL_PRIMAL_LAWS) /* on failure the dual-form laws stay */
-        (void)mpt_primal_laws(P, k, as, MPT_PRIMAL_REFINE_STEPS, z, lam, pkw, pki);
+    /* on failure the dual-form laws stay, and their values at the centre are summed in long double */
+    if (!(flags & EVAL_PRIMAL_LAWS) ||
+        mpt_primal_laws(P, k, as, MPT_PRIMAL_REFINE_STEPS, centre, z, lam, lam_centre, pkw, pki) != 0)
+        for (int i = 0; i < k; ++i) {
+            const double *li = lam + (size_t)i * n1;
+            long double v = (long double)li[n];
+            for (int c = 0; c < n; ++c) v += (long double)li[c] * (long double)centre[c];
+            lam_centre[i] = (double)v;
+        }
     return EVAL_FULL;
 }
 
 int mpt_evaluate_batch(const mpt_problem *P, int n_cand, const int *offsets, const int *indices, int flags,
                        int *status, double *centres, double *radii, int *n_rows, int *row_ids, double *rows,
-                       double *witness, double *lams, double *zs, int *n_aux, int *aux, double *dwork, int *iwork,
-                       long long *stats) {
+                       double *lams, double *lam_centres, double *zs, int *n_aux, int *aux,
+                       double *dwork, int *iwork, long long *stats) {
     const int n = P->n, nz = P->nz, R = ROWS(P), n1 = n + 1;
     for (int c = 0; c < n_cand; ++c) {
         int k = offsets[c + 1] - offsets[c];
@@ -530,30 +524,47 @@ int mpt_evaluate_batch(const mpt_problem *P, int n_cand, const int *offsets, con
         n_rows[c] = 0;
         status[c] = evaluate_one(P, k, indices + offsets[c], flags, centres + (size_t)c * n, radii + c, n_rows + c,
                                  row_ids + (size_t)c * R, rows + (size_t)c * R * n1,
-                                 witness ? witness + (size_t)c * R * n : 0, lams + (size_t)c * nz * n1,
-                                 zs + (size_t)c * nz * n1, n_aux + c, aux + (size_t)c * R, dwork, iwork, stats);
+                                 lams + (size_t)c * nz * n1,
+                                 lam_centres + (size_t)c * nz, zs + (size_t)c * nz * n1, n_aux + c,
+                                 aux + (size_t)c * R, dwork, iwork, stats);
     }
     return 0;
 }
 
+/* Points are tested in blocks of LOCATE_BLOCK against one region at a time, so each region's rows
+ * are read once per block instead of once per point (the scan is bound by memory otherwise). */
+#define LOCATE_BLOCK 32
+
 void mpt_locate(int n, long long n_regions, const long long *offsets, const double *A, const double *b,
                 long long n_points, const double *X, double tol_out, double tol_in, int *first, int *inner) {
-    for (long long p = 0; p < n_points; ++p) {
-        const double *x = X + (size_t)p * n;
-        int f = -1, cnt = 0;
-        for (long long r = 0; r < n_regions; ++r) {
-            double vmax = -INFINITY;
-            for (long long i = offsets[r]; i < offsets[r + 1]; ++i) {
-                double v = vdot(A + (size_t)i * n, x, n) - b[i];
-                if (v > vmax) {
-                    vmax = v;
-                    if (vmax > tol_out) break;
-                }
-            }
-            if (vmax <= tol_out && f < 0) f = (int)r;
-            if (vmax <= -tol_in) ++cnt;
+    for (long long p0 = 0; p0 < n_points; p0 += LOCATE_BLOCK) {
+        int np = n_points - p0 < LOCATE_BLOCK ? (int)(n_points - p0) : LOCATE_BLOCK;
+        const double *Xb = X + (size_t)p0 * n;
+        int *fb = first + p0, *cb = inner + p0;
+        for (int p = 0; p < np; ++p) {
+            fb[p] = -1;
+            cb[p] = 0;
         }
-        first[p] = f;
-        inner[p] = cnt;
+        for (long long r = 0; r < n_regions; ++r) {
+            const long long lo = offsets[r], hi = offsets[r + 1];
+            long long hint = lo; /* the row that rejected the block's previous point: tried first */
+            for (int p = 0; p < np; ++p) {
+                const double *x = Xb + (size_t)p * n;
+                if (vdot(A + (size_t)hint * n, x, n) - b[hint] > tol_out) continue; /* outside */
+                double vmax = -INFINITY;
+                for (long long i = lo; i < hi; ++i) {
+                    double v = vdot(A + (size_t)i * n, x, n) - b[i];
+                    if (v > vmax) {
+                        vmax = v;
+                        if (vmax > tol_out) {
+                            hint = i;
+                            break;
+                        }
+                    }
+                }
+                if (vmax <= tol_out && fb[p] < 0) fb[p] = (int)r;
+                if (vmax <= -tol_in) ++cb[p];
+            }
+        }
     }
 }

@@ -70,13 +70,15 @@ enum { EVAL_MINIMAL = 1, EVAL_PRIMAL_LAWS = 2 };
 
 /* Optimiser (nz x n1) and multiplier (k x n1) laws of active set AS from the primal KKT system
  * [[H, G_AS'], [G_AS, 0]] [Z; Lam] = [-C; E_AS]: LU with partial pivoting, then `refine` steps of
- * iterative refinement with residuals accumulated in long double.  Returns 0 on success, -1 if a
- * pivot is exactly zero or the solution is not finite (z, lam then unspecified).  work: at least
- * mpt_primal_work_doubles(nz, k, n) doubles, iwork nz + k ints. */
+ * iterative refinement with residuals accumulated in long double.  If centre (n) is not NULL, the
+ * multipliers at that point are solved too (one more right-hand side, refined alike) into
+ * lam_centre (k).  Returns 0 on success, -1 if a pivot is exactly zero or the solution is not
+ * finite (outputs then unspecified).  work: at least mpt_primal_work_doubles(nz, k, n) doubles,
+ * iwork nz + k ints. */
 #define MPT_PRIMAL_REFINE_STEPS 2 /* the solver's steps (mpt.dual.REFINEMENT_STEPS mirrors it) */
 size_t mpt_primal_work_doubles(int nz, int k, int n);
-int mpt_primal_laws(const mpt_problem *P, int k, const int *as, int refine, double *z, double *lam, double *work,
-                    int *iwork);
+int mpt_primal_laws(const mpt_problem *P, int k, const int *as, int refine, const double *centre, double *z,
+                    double *lam, double *lam_centre, double *work, int *iwork);
 
 /* statistics accumulated by the batch evaluation */
 enum { STAT_LP = 0, STAT_LP_ITER = 1, STAT_LP_FAIL = 2, STAT_COUNT = 4 };
@@ -86,15 +88,16 @@ size_t mpt_work_ints(int m, int n, int nz);
 
 /* Per candidate c (strides: R = m + 2n rows, n1 = n + 1):
  *   rows[c][0..n_rows[c]) the half-spaces [a, b] (minimal with EVAL_MINIMAL), row_ids their sources,
- *   witness[c][q] (optional) a point just beyond facet q and inside the other half-spaces,
- *   lams[c] the multiplier law (|AS| x n1), zs[c] the optimiser law (nz x n1),
+ *   lams[c] the multiplier law (|AS| x n1, stride nz rows), lam_centres[c] the multipliers at the
+ *   Chebyshev centre (|AS|, stride nz; solved there, not evaluated from the law), zs[c] the optimiser
+ *   law (nz x n1),
  *   aux[c][0..n_aux[c]): for FULL, constraint rows identical to a kept facet (also crossed by the walk);
  *   for WEAK, the identically-zero rows whose lexicographic sign rejects the set (toggled by the walk);
  *   for LICQ, the rows of the linear dependency found (the walk removes one of them). */
 int mpt_evaluate_batch(const mpt_problem *P, int n_cand, const int *offsets, const int *indices, int flags,
                        int *status, double *centres, double *radii, int *n_rows, int *row_ids, double *rows,
-                       double *witness, double *lams, double *zs, int *n_aux, int *aux, double *dwork, int *iwork,
-                       long long *stats);
+                       double *lams, double *lam_centres, double *zs, int *n_aux, int *aux,
+                       double *dwork, int *iwork, long long *stats);
 
 /* ---- point location over a list of polytopes (rows of region r in offsets[r]..offsets[r+1]) ----
  * first[p]: lowest region with every row a'x <= b + tol_out (-1 if none);

@@ -447,6 +447,7 @@ def _sub_partition(partition: Partition, keep) -> Partition:
         facet_ids=np.array(partition.facet_ids[rows_i]),
         active_indices=np.array(partition.active_indices[acts_i]),
         lambdas_unit=np.array(partition.lambdas_unit[acts_i]).reshape(-1, partition.lambdas_unit.shape[1]),
+        lambda_centres=np.array(partition.lambda_centres[acts_i]),
         centres_unit=np.array(partition.centres_unit[keep]).reshape(len(keep), -1),
         radii=np.array(partition.radii[keep]),
         laws_unit=np.array(partition.laws_unit[keep]).reshape(len(keep), *partition.laws_unit.shape[1:]),

@@ -35,8 +35,8 @@ def _record_certificates(monkeypatch) -> list[tuple[np.ndarray, mpt.MPQP]]:
     def recording(self, r, i):
         certified = original(self, r, i)
         if certified:
-            j = int(np.flatnonzero(self.row_ids[r] == i)[0])
-            point = explore_module._beyond_facet(self.rows[r], j, self.centres[r], self.tol.facet)
+            j = int(np.flatnonzero(self.store.row_ids(r) == i)[0])
+            point = self._probe_point(r, j)
             if point is not None and np.all(np.abs(point) <= 1.0):
                 seen.append(self.norm.from_unit(point))
         return certified
@@ -74,7 +74,7 @@ def test_certificate_needs_nonpositive_coefficients():
     )  # fmt: skip
     norm = mpt.Normalization.from_box(problem.theta_lo, problem.theta_hi)
     walk = explore_module._Exploration(problem, norm, mpt.SolverSettings(), None)
-    walk.active = [(0,), (0, 3), ()]
+    walk.store.active_set = [(0,), (0, 3), ()].__getitem__
     assert walk._infeasible_beyond(0, 2) and walk._infeasible_beyond(1, 2)
     assert not walk._infeasible_beyond(0, 1)  # same direction: not a certificate
     assert not walk._infeasible_beyond(0, 3)  # not in the span of the active rows
@@ -96,6 +96,6 @@ def test_certificates_on_a_cdc_problem(monkeypatch, cdc_problems):
 def test_hyperplane_keys_are_odd():
     rows = np.random.default_rng(0).normal(size=(50, 5))
     rows /= np.linalg.norm(rows[:, :-1], axis=1, keepdims=True)
-    keys = explore_module._hyperplane_keys(rows)
-    assert np.array_equal(explore_module._hyperplane_keys(-rows), -keys)
+    keys = explore_module._hyperplane_keys(rows[:, :-1], rows[:, -1])
+    assert np.array_equal(explore_module._hyperplane_keys(-rows[:, :-1], -rows[:, -1]), -keys)
     assert np.unique(keys).size == 50

@@ -108,14 +108,7 @@ class _Geometry:
 
     def locate(self, t: np.ndarray, tol: float) -> tuple[np.ndarray, np.ndarray]:
         """Sequential search (:c:func:`mpt_locate`): first region within ``tol`` and the count inside by ``tol``."""
-        t = np.ascontiguousarray(np.atleast_2d(t), dtype=np.float64)
-        first = np.empty(t.shape[0], dtype=np.intc)
-        inner = np.empty(t.shape[0], dtype=np.intc)
-        native.library().mpt_locate(
-            self.n, self.N, native.ptr(self.offsets, native.ctypes.c_longlong), native.ptr(self.A),
-            native.ptr(self.b), t.shape[0], native.ptr(t), tol, tol,
-            native.ptr(first, native.ctypes.c_int), native.ptr(inner, native.ctypes.c_int),
-        )  # fmt: skip
+        first, inner = native.locate(self.offsets, self.A, self.b, np.atleast_2d(t), tol, tol)
         return first.astype(np.int64), inner.astype(np.int64)
 
     def theta(self, t: np.ndarray) -> np.ndarray:
