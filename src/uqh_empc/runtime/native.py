@@ -282,13 +282,11 @@ class NativeEvaluator:
         self.n_theta, self.n_u = table.n_theta, table.n_u
         self.shape = (self.n_theta,)
 
-    def _buffers(self) -> tuple[np.ndarray, np.ndarray, ctypes.c_int64, tuple]:
-        theta = np.empty(self.n_theta)
+    def _buffers(self) -> tuple[np.ndarray, ctypes.c_int64, ctypes.c_void_p, ctypes.c_void_p]:
         du0 = np.empty(self.n_u)
         law = ctypes.c_int64(-1)
-        args = (self._desc_arg, ctypes.c_void_p(theta.ctypes.data), ctypes.c_void_p(du0.ctypes.data), None,
-                ctypes.c_void_p(ctypes.addressof(law)))  # fmt: skip
-        self._local.buffers = buffers = (theta, du0, law, args)
+        buffers = (du0, law, ctypes.c_void_p(du0.ctypes.data), ctypes.c_void_p(ctypes.addressof(law)))
+        self._local.buffers = buffers
         return buffers
 
     def __call__(self, theta: np.ndarray) -> tuple[np.ndarray, int, int]:
@@ -298,11 +296,12 @@ class NativeEvaluator:
         evaluator); ``law`` is the law index (a Python int: it may exceed 2^31).
         """
         try:
-            t, out, law, args = self._local.buffers
+            out, law, out_arg, law_arg = self._local.buffers
         except AttributeError:
-            t, out, law, args = self._buffers()
-        t[:] = theta  # ctypes arguments are cheapest as fixed buffers (a pointer lookup costs more)
-        r = self._fn(*args)  # OK (0) or the negated status; the law index goes to `law`
+            out, law, out_arg, law_arg = self._buffers()
+        # theta goes in as bytes: ctypes passes a bytes object's buffer without a copy, and
+        # tobytes() is cheaper than filling a fixed buffer; the outputs are per-thread buffers
+        r = self._fn(self._desc_arg, theta.tobytes(), out_arg, None, law_arg)  # OK (0) or the negated status
         if r == 0:
             return out.copy(), 0, law.value
         return np.full(self.n_u, np.nan), -r, -1

@@ -46,6 +46,8 @@ def _dot(rows: np.ndarray, t: np.ndarray) -> np.ndarray:
 
 def _real_array(theta: Any) -> np.ndarray:
     """``theta`` as a float64 array; a :class:`TypeError` naming ``theta`` if it holds no real numbers."""
+    if type(theta) is np.ndarray and theta.dtype == np.float64:
+        return theta  # the common case, without asarray's argument handling
     try:
         return np.asarray(theta, dtype=np.float64)
     except (TypeError, ValueError) as exc:
