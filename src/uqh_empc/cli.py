@@ -62,6 +62,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except UserError as exc:
         print(f"uqh-empc {args.command}: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
+    except OSError as exc:  # a full disk, a vanished directory, a permission: the file and the reason
+        where = f" ({exc.filename})" if exc.filename else ""
+        print(f"uqh-empc {args.command}: error: {exc.strerror or exc}{where}", file=sys.stderr)
+        return EXIT_FAILED
     except KeyboardInterrupt:
         print(f"uqh-empc {args.command}: interrupted", file=sys.stderr)
         return 130

@@ -686,3 +686,17 @@ def test_a_killed_worker_leaves_no_partial_set(small_set, tmp_path, previous):
     if previous:
         assert {p.name: p.read_bytes() for p in out.iterdir()} == before
         load_tables(out)
+
+
+def test_an_os_error_is_one_line_naming_the_file(monkeypatch, capsys):
+    import errno
+
+    from uqh_empc.commands import info
+
+    def full_disk(args):
+        raise OSError(errno.ENOSPC, "No space left on device", "tables/seed/attitude-6.npz")
+
+    monkeypatch.setattr(info, "run", full_disk)
+    assert cli.main(["info"]) == cli.EXIT_FAILED
+    err = capsys.readouterr().err
+    assert err.strip() == "uqh-empc info: error: No space left on device (tables/seed/attitude-6.npz)"
