@@ -9,7 +9,8 @@ each controller's box, fixed seed), and every ratio of issue 5's goals is report
   path and the region checks of a list leaf);
 - Python single call (native path): <= 3 us and >= 3x faster than DAQP called from Python;
   >= 100x faster than the online OSQP ``first_move``;
-- numpy batch: >= 2e6 first moves per second.
+- batch: >= 2e6 first moves per second (``TableSet.first_move`` on a batch, one C call when the
+  native path is available, and the numpy walk that is its fallback, both measured).
 
 Usage::
 
@@ -231,14 +232,16 @@ def run(args) -> dict:
             table_set.first_move(loop, mode, items[0])  # compile / build the descriptor outside the timing
             r["py_native_us"] = 1e6 * _median_per_call(lambda th: table_set.first_move(loop, mode, th), items, args.repeats)
             r["py_numpy_us"] = 1e6 * _median_per_call(table.evaluate, items[: args.numpy_points], args.repeats)
-            # numpy batch
-            times = []
-            for _ in range(args.repeats):
-                t0 = time.perf_counter()
-                du_batch = table_set.first_move(loop, mode, batch)
-                times.append(time.perf_counter() - t0)
-            r["batch_per_s"] = args.batch / statistics.median(times)
-            assert np.all(np.isfinite(du_batch))
+            # batches: TableSet.first_move (the C runtime in one call) and the numpy walk (its fallback)
+            for key, fn in (("batch_per_s", lambda: table_set.first_move(loop, mode, batch)),
+                            ("numpy_batch_per_s", lambda: table.evaluate(batch).du0)):  # fmt: skip
+                times = []
+                for _ in range(args.repeats if key == "batch_per_s" else max(1, args.repeats // 3)):
+                    t0 = time.perf_counter()
+                    du_batch = fn()
+                    times.append(time.perf_counter() - t0)
+                r[key] = args.batch / statistics.median(times)
+                assert np.all(np.isfinite(du_batch))
             # the online solvers on the same parameters
             qp, _ = condense(cfg, loop, mode)
             online = OnlineMPC(cfg, loop, mode)
@@ -259,7 +262,8 @@ def run(args) -> dict:
             rows.append(r)
             print(f"{r['controller']:12s} C {r['c_ns']:6.1f} ns (worst sampled {r['c_ns_worst_sampled']:6.1f}, "
                   f"{r['tests_worst_sampled']}/{r['tests_bound']} tests)  py native {r['py_native_us']:5.2f} us  "
-                  f"numpy {r['py_numpy_us']:6.1f} us  batch {r['batch_per_s'] / 1e6:5.2f} M/s  "
+                  f"numpy {r['py_numpy_us']:6.1f} us  batch {r['batch_per_s'] / 1e6:5.2f} M/s "
+                  f"(numpy {r['numpy_batch_per_s'] / 1e6:5.2f})  "
                   f"OSQP {r['osqp_us']:7.1f} us  DAQP {r['daqp_python_us']:5.2f} us ({r['daqp_internal_us']:5.2f} internal)",
                   flush=True)  # fmt: skip
         rates = rng.uniform(-0.05, 0.05, size=(args.points, 2))
@@ -302,6 +306,7 @@ def summarise(result: dict) -> dict:
             "osqp_over_py_native": med["osqp_us"] / med["py_native_us"],
             "osqp_over_py_numpy": med["osqp_us"] / med["py_numpy_us"],
             "batch_vs_goal_2e6": med["batch_per_s"] / GOALS["batch_per_s"],
+            "numpy_batch_vs_goal_2e6": med["numpy_batch_per_s"] / GOALS["batch_per_s"],
             "py_numpy_over_py_native": med["py_numpy_us"] / med["py_native_us"],
             "py_native_over_c": 1e3 * med["py_native_us"] / med["c_ns"],
             "osqp_over_c": 1e3 * med["osqp_us"] / med["c_ns"],
@@ -317,14 +322,14 @@ def markdown(result: dict, summary: dict) -> str:
         f"{result['machine']['cpus']} CPUs, load average at the end {', '.join(f'{x:.1f}' for x in result['machine']['load_average'] or [])})",
         "",
         "| controller | C ns | C ns worst sampled (tests) | C ns bound (tests) | Python native us | Python numpy us | "
-        "numpy batch M/s | OSQP us | DAQP Python us | DAQP internal us | bytes double | bytes float |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "batch M/s (C) | batch M/s (numpy) | OSQP us | DAQP Python us | DAQP internal us | bytes double | bytes float |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in result["controllers"]:
         lines.append(
             f"| {r['controller']} | {r['c_ns']:.1f} | {r['c_ns_worst_sampled']:.1f} ({r['tests_worst_sampled']}) | "
             f"{r['c_ns_worst_bound']:.1f} ({r['tests_bound']}) | {r['py_native_us']:.2f} | {r['py_numpy_us']:.1f} | "
-            f"{r['batch_per_s'] / 1e6:.2f} | {r['osqp_us']:.0f} | {r['daqp_python_us']:.2f} | {r['daqp_internal_us']:.2f} | "
+            f"{r['batch_per_s'] / 1e6:.2f} | {r['numpy_batch_per_s'] / 1e6:.3f} | {r['osqp_us']:.0f} | {r['daqp_python_us']:.2f} | {r['daqp_internal_us']:.2f} | "
             f"{r['bytes_double']} | {r['bytes_float']} |"
         )
     total_d = sum(r["bytes_double"] for r in result["controllers"])
@@ -349,7 +354,8 @@ def markdown(result: dict, summary: dict) -> str:
         ("C >= 7x faster than DAQP's internal solve", lambda s: f"{s['ratios']['daqp_internal_over_c']:.0f}x"),
         ("Python single call <= 3 us (native)", lambda s: f"{s['median']['py_native_us']:.2f} us ({s['ratios']['py_native_us_vs_goal_3us']:.2f} of the goal)"),
         ("Python single >= 3x faster than DAQP from Python", lambda s: f"{s['ratios']['daqp_python_over_py_native']:.1f}x (numpy path {s['ratios']['daqp_python_over_py_numpy']:.2f}x)"),
-        ("numpy batch >= 2e6 first moves/s", lambda s: f"{s['median']['batch_per_s'] / 1e6:.2f} M/s ({s['ratios']['batch_vs_goal_2e6']:.2f} of the goal)"),
+        ("batch >= 2e6 first moves/s (one C call)", lambda s: f"{s['median']['batch_per_s'] / 1e6:.2f} M/s ({s['ratios']['batch_vs_goal_2e6']:.2f} of the goal)"),
+        ("batch, numpy walk (the fallback)", lambda s: f"{s['median']['numpy_batch_per_s'] / 1e6:.3f} M/s ({s['ratios']['numpy_batch_vs_goal_2e6']:.3f} of the goal)"),
         (">= 100x faster than online OSQP", lambda s: f"{s['ratios']['osqp_over_py_native']:.0f}x native, {s['ratios']['osqp_over_py_numpy']:.1f}x numpy path, {s['ratios']['osqp_over_c']:.0f}x C"),
         ("numpy single / native single", lambda s: f"{s['ratios']['py_numpy_over_py_native']:.0f}x"),
         ("native single / C loop (ctypes + numpy overhead)", lambda s: f"{s['ratios']['py_native_over_c']:.0f}x"),

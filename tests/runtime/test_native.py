@@ -118,6 +118,36 @@ def test_native_equals_numpy_in_process(table_set):
         assert isinstance(table.__dict__["_native"], native.NativeEvaluator)
 
 
+def test_batch_goes_through_the_c_runtime_bit_for_bit(table_set, monkeypatch):
+    """A batch is one C call with the contract's results; without the native path, the numpy walk."""
+    if not native.available():
+        pytest.skip(f"native path unavailable: {native.unavailable_reason()}")
+    rng = np.random.default_rng(SEED + 1)
+    for loop, mode in table_set.controllers:
+        table = table_set.controller(loop, mode)
+        theta = sample_box(table, rng, 3000)
+        theta[:20, 0] = table.arrays["theta_hi"][0] * 3.0  # outside the box
+        theta[20:25, 1] = np.nan
+        theta[25:30, -1] = np.inf
+        ev = table_set.evaluate_batch(loop, mode, theta[:, ::-1][:, ::-1])  # any strides
+        r_ref, d_ref, _, _, _ = reference_ordered(table, theta)
+        ok = r_ref >= 0
+        assert np.array_equal(ev.status[~ok], -r_ref[~ok]) and np.all(ev.status[ok] == Status.OK)
+        assert np.array_equal(ev.law[ok], r_ref[ok]) and np.all(ev.law[~ok] == -1)
+        assert np.array_equal(ev.du0[ok], d_ref[ok]) and np.all(np.isnan(ev.du0[~ok]))
+        assert np.array_equal(table_set.first_move(loop, mode, theta), ev.du0, equal_nan=True)
+        # the numpy walk as the fallback: the same statuses and laws (to rounding at boundaries)
+        numpy_ev = table.evaluate(theta)
+        monkeypatch.setitem(table.__dict__, "_native", None)
+        fallback = table_set.evaluate_batch(loop, mode, theta)
+        monkeypatch.undo()
+        assert np.array_equal(fallback.status, numpy_ev.status) and np.array_equal(fallback.law, numpy_ev.law)
+        assert np.array_equal(fallback.status, ev.status)
+        assert np.mean(fallback.law[ok] == ev.law[ok]) > 0.999
+    with pytest.raises(ValueError, match="theta must have shape"):
+        table_set.evaluate_batch(loop, mode, np.zeros((2, table.n_theta + 1)))
+
+
 def test_single_call_semantics(table_set):
     loop, mode = table_set.controllers[-1]
     table = table_set.controller(loop, mode)

@@ -82,6 +82,7 @@ _FIELDS = len(_Controller._fields_)
 
 # Reports the C layout of uqh_empc_controller so that the ctypes mirror is checked, not trusted.
 _SHIM = f"""
+#include <math.h>
 #include <stddef.h>
 #include "uqh_empc.h"
 
@@ -95,6 +96,28 @@ size_t uqh_empc_native_layout(size_t *offsets, size_t n)
         offsets[i] = o[i];
     }}
     return sizeof(uqh_empc_controller);
+}}
+
+/* A batch of n parameters (row-major, n_theta each) in one call: du0 (n x n_u; NaN unless OK),
+ * the status of each (uqh_empc_status values) and its law index (-1 unless OK). */
+void uqh_empc_native_batch(const uqh_empc_controller *c, long long n, const double *theta, double *du0,
+                           signed char *status, long long *law)
+{{
+    const int n_theta = c->n_theta, n_u = c->n_u;
+    long long p;
+    int j;
+    for (p = 0; p < n; ++p) {{
+        int64_t index = -1;
+        double *out = du0 + (size_t)p * (size_t)n_u;
+        int r = uqh_empc_evaluate(c, theta + (size_t)p * (size_t)n_theta, out, NULL, &index);
+        status[p] = (signed char)(r == 0 ? 0 : -r);
+        law[p] = r == 0 ? (long long)index : -1;
+        if (r != 0) {{
+            for (j = 0; j < n_u; ++j) {{
+                out[j] = NAN; /* a macro: no libm */
+            }}
+        }}
+    }}
 }}
 """
 
@@ -192,6 +215,9 @@ def _load() -> ctypes.CDLL:
     fast = lib["uqh_empc_evaluate"]  # item access makes a separate function object
     fast.restype = ctypes.c_int
     lib.uqh_empc_evaluate_noconv = fast
+    lib.uqh_empc_native_batch.restype = None
+    lib.uqh_empc_native_batch.argtypes = [ctypes.c_void_p, ctypes.c_longlong, ctypes.c_void_p, ctypes.c_void_p,
+                                          ctypes.c_void_p, ctypes.c_void_p]  # fmt: skip
     return lib
 
 
@@ -278,6 +304,7 @@ class NativeEvaluator:
         self._desc = d
         self._desc_arg = ctypes.c_void_p(ctypes.addressof(d))
         self._fn = lib.uqh_empc_evaluate_noconv
+        self._batch = lib.uqh_empc_native_batch
         self._local = threading.local()  # per-thread argument buffers: the call is reentrant
         self.n_theta, self.n_u = table.n_theta, table.n_u
         self.shape = (self.n_theta,)
@@ -305,6 +332,21 @@ class NativeEvaluator:
         if r == 0:
             return out.copy(), 0, law.value
         return np.full(self.n_u, np.nan), -r, -1
+
+    def batch(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(du0, status, law)`` at every row of ``theta`` (float64, (P, n_theta)) in one C call.
+
+        Returns ``du0`` (P, n_u) float64 (NaN unless OK), ``status`` (P,) int8, ``law`` (P,) int64
+        (-1 unless OK), as :meth:`ControllerTable.evaluate` does.
+        """
+        theta = np.ascontiguousarray(theta, dtype=np.float64)
+        P = theta.shape[0]
+        du0 = np.empty((P, self.n_u))
+        status = np.empty(P, dtype=np.int8)
+        law = np.empty(P, dtype=np.int64)
+        if P:
+            self._batch(self._desc_arg, P, theta.ctypes.data, du0.ctypes.data, status.ctypes.data, law.ctypes.data)
+        return du0, status, law
 
 
 def evaluator(table: Any) -> NativeEvaluator | None:

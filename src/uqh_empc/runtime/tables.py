@@ -329,6 +329,32 @@ class ControllerTable:
             law[ok] = self.arrays["region_law"][region].astype(np.int64) @ self._radix
         return Evaluation(du0, status, law)
 
+    def evaluate_batch(self, theta: Any) -> Evaluation:
+        """:meth:`evaluate`, through the C runtime in one call when it is available.
+
+        The C runtime gives the contract's results bit for bit (the same regions, laws and
+        ``du0`` as the scalar reference order); :meth:`evaluate`, the numpy walk, is the
+        fallback without a compiler (or with ``UQH_EMPC_NATIVE=0``) and agrees to rounding.
+        """
+        theta = _real_array(theta)
+        batch = theta.reshape(1, -1) if theta.ndim == 1 else theta
+        if batch.ndim != 2 or batch.shape[1] != self.n_theta:
+            raise ValueError(f"theta must have shape ({self.n_theta},) or (N, {self.n_theta}); got {theta.shape}")
+        native = self._native_evaluator()
+        if native is None:
+            return self.evaluate(batch)
+        return Evaluation(*native.batch(batch))
+
+    def _native_evaluator(self):
+        """The cached :class:`~uqh_empc.runtime.native.NativeEvaluator`, or None (numpy only)."""
+        native = self.__dict__.get("_native", _UNSET)
+        if native is _UNSET:
+            from uqh_empc.runtime import native as native_module
+
+            native = native_module.evaluator(self)
+            object.__setattr__(self, "_native", native)
+        return native
+
     def evaluate_one(self, theta: Any) -> tuple[np.ndarray, Status, int]:
         """First move at one parameter ``theta`` (n_theta,): ``(du0, status, law index)``.
 
@@ -338,10 +364,7 @@ class ControllerTable:
         """
         native = self.__dict__.get("_native", _UNSET)
         if native is _UNSET:
-            from uqh_empc.runtime import native as native_module
-
-            native = native_module.evaluator(self)
-            object.__setattr__(self, "_native", native)
+            native = self._native_evaluator()
         theta = _real_array(theta)
         if native is not None and theta.shape == native.shape:
             du0, status, law = native(theta)
@@ -431,17 +454,18 @@ class TableSet:
 
         Rows outside the box or with non-finite input are NaN; :meth:`evaluate_batch` gives
         the status codes. One parameter goes through the C runtime when available (see
-        :meth:`ControllerTable.evaluate_one`); a batch through the vectorised numpy walk.
+        :meth:`ControllerTable.evaluate_one`), a batch too, in one call
+        (:meth:`ControllerTable.evaluate_batch`); without it, the vectorised numpy walk.
         """
         theta = _real_array(theta)
         table = (self._controllers.get((loop, mode)) if type(mode) is int else None) or self.controller(loop, mode)
         if theta.ndim == 1:
             return table.evaluate_one(theta)[0]
-        return table.evaluate(theta).du0
+        return table.evaluate_batch(theta).du0
 
     def evaluate_batch(self, loop: str, mode: int, theta: Any) -> Evaluation:
-        """First moves, status codes and law indices at a batch of parameters."""
-        return self.controller(loop, mode).evaluate(theta)
+        """First moves, status codes and law indices at a batch of parameters (:meth:`ControllerTable.evaluate_batch`)."""
+        return self.controller(loop, mode).evaluate_batch(theta)
 
 
 def read_manifest(path: Path) -> dict[str, Any]:
