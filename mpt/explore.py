@@ -284,8 +284,8 @@ class _Exploration:
                     continue
                 family = {index[f] for f in (neighbour, *(neighbour & ~(1 << i) for i in _indices(neighbour) if i != rid))
                           if f in index}  # fmt: skip
-                opposite = across.owners(int(lo[j]), int(hi[j]))
-                if not family.isdisjoint(opposite):
+                span = int(lo[j]), int(hi[j])
+                if across.owns_any(*span, family):
                     continue  # a neighbour lies across the same hyperplane
                 if self._infeasible_beyond(r, int(rid)):
                     self.boundary_facets += 1
@@ -297,7 +297,9 @@ class _Exploration:
                     continue
                 if np.any(np.abs(point) > 1.0):
                     continue  # the facet lies on the box boundary: nothing beyond it to cover
-                if any(store.contains(f, point, self.tol.facet) for f in (*family, *opposite)):
+                # the regions across that hyperplane, unless it bounds very many (a probe then costs a QP)
+                nearby = (*family, *across.owners(*span)) if span[1] - span[0] <= OPPOSITE_CHECK_MAX else family
+                if any(store.contains(f, point, self.tol.facet) for f in nearby):
                     continue
                 pending.append(point)
         unlocated = []
@@ -451,6 +453,10 @@ def _concatenate(batches: list[CandidateBatch]) -> CandidateBatch:
 FARKAS_RESIDUAL = 1e-12
 """Relative residual of the dependency ``g_i = G_A' alpha`` (and sign slack of ``alpha``) of a Farkas certificate."""
 
+OPPOSITE_CHECK_MAX = 64
+"""The coverage repair tests a probe point against the regions across its facet's hyperplane only
+when there are at most this many (on cdc-032 single hyperplanes bound ~10^5 regions)."""
+
 HYPERPLANE_GRID = 2.0**-20
 """Grid of the hyperplane keys: rows ``[a, b]`` (unit ``a``) rounded to it before hashing."""
 
@@ -487,8 +493,18 @@ class _HyperplaneIndex:
         """For each key, the range ``[lo, hi)`` of :attr:`owner` holding the regions with a row of that key."""
         return np.searchsorted(self.keys, keys, side="left"), np.searchsorted(self.keys, keys, side="right")
 
-    def owners(self, lo: int, hi: int) -> set[int]:
-        return set(self.owner[lo:hi].tolist()) if hi > lo else set()
+    def owners(self, lo: int, hi: int) -> list[int]:
+        return self.owner[lo:hi].tolist()
+
+    def owns_any(self, lo: int, hi: int, regions) -> bool:
+        """Whether one of ``regions`` owns a row in ``[lo, hi)`` (a binary search each: a run of equal
+        keys lists its owners in increasing order, as the sort is stable and rows are stored by region)."""
+        if hi <= lo or not regions:
+            return False
+        run = self.owner[lo:hi]
+        wanted = np.fromiter(regions, dtype=np.int64)
+        at = np.minimum(np.searchsorted(run, wanted), run.size - 1)
+        return bool(np.any(run[at] == wanted))
 
 
 def _feasible_point(problem: MPQP, norm: Normalization) -> np.ndarray | None:

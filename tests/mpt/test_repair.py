@@ -99,3 +99,19 @@ def test_hyperplane_keys_are_odd():
     keys = explore_module._hyperplane_keys(rows[:, :-1], rows[:, -1])
     assert np.array_equal(explore_module._hyperplane_keys(-rows[:, :-1], -rows[:, -1]), -keys)
     assert np.unique(keys).size == 50
+
+
+def test_hyperplane_index_owner_lookup_matches_sets():
+    rng = np.random.default_rng(3)
+    counts = rng.integers(1, 6, size=400)
+    offsets = np.concatenate([[0], np.cumsum(counts)])
+    keys = rng.integers(-5, 6, size=int(offsets[-1])).astype(np.int64)  # few keys: long runs
+    index = explore_module._HyperplaneIndex(keys, offsets)
+    owner_of_row = np.repeat(np.arange(400), counts)
+    for key in range(-5, 6):
+        lo, hi = index.spans(np.array([key]))
+        owners = set(owner_of_row[keys == key].tolist())
+        assert set(index.owners(int(lo[0]), int(hi[0]))) == owners
+        for _ in range(20):
+            regions = set(rng.integers(0, 400, size=int(rng.integers(0, 4))).tolist())
+            assert index.owns_any(int(lo[0]), int(hi[0]), regions) == bool(regions & owners)
