@@ -119,7 +119,9 @@ class _Exploration:
             if status != SolveStatus.SOLVED or not self.settings.coverage_repair:
                 break
             before = len(self.store)
-            self._repair(repaired_upto)
+            if not self._repair(repaired_upto):
+                status = SolveStatus.TIME_LIMIT  # the repair did not finish: coverage is not established
+                break
             repaired_upto = before
             if not self.queue:
                 break
@@ -253,8 +255,11 @@ class _Exploration:
             return None
         return sol.active_set(self.tol.active)
 
-    def _repair(self, start: int) -> None:
+    def _repair(self, start: int) -> bool:
         """Probe beyond facets (of regions ``start:``) whose add/remove neighbour is not a stored region.
+
+        Returns False if the time limit passed before every facet was examined (checked every
+        :data:`REPAIR_CHECK_EVERY` regions), True otherwise.
 
         A facet is covered when an exchange neighbour lies across the same
         hyperplane (looked up by hashed hyperplane keys), when a Farkas
@@ -272,6 +277,9 @@ class _Exploration:
         across = _HyperplaneIndex(self.facet_keys.view, store.row_offsets.view)
         pending: list[np.ndarray] = []
         for r in range(start, len(store)):
+            if (r - start) % REPAIR_CHECK_EVERY == REPAIR_CHECK_EVERY - 1 and self.deadline is not None:
+                if time.perf_counter() > self.deadline:
+                    return False
             mask = store.masks[r]
             ids = store.row_ids(r)
             row_lo, row_hi = store.span(r)
@@ -314,11 +322,12 @@ class _Exploration:
             elif not (new in index and store.contains(index[new], point, self.tol.facet)):
                 unlocated.append(point)
         if not unlocated:
-            return
+            return True
         points = np.array(unlocated)
         for point in points[self._locate_stored(points) < 0]:
             if not self._resolve_degenerate(point):
                 self.unresolved += 1
+        return True
 
     def _key_new_regions(self, chunk: int = 65536) -> None:
         """Extend :attr:`facet_keys` to every stored row (vectorised over chunks of rows)."""
@@ -452,6 +461,9 @@ def _concatenate(batches: list[CandidateBatch]) -> CandidateBatch:
 
 FARKAS_RESIDUAL = 1e-12
 """Relative residual of the dependency ``g_i = G_A' alpha`` (and sign slack of ``alpha``) of a Farkas certificate."""
+
+REPAIR_CHECK_EVERY = 1024
+"""Regions the coverage repair examines between two looks at the time limit."""
 
 OPPOSITE_CHECK_MAX = 64
 """The coverage repair tests a probe point against the regions across its facet's hyperplane only

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import pytest
 
@@ -78,3 +80,24 @@ def test_limits_do_not_change_the_regions_found_first(double_integrators):
     k = len(partial)
     assert [partial.active_set(r) for r in range(k)] == [full.active_set(r) for r in range(k)]
     np.testing.assert_array_equal(partial.laws_unit, full.laws_unit[:k])
+
+
+def test_time_limit_is_honoured_inside_the_coverage_repair(double_integrators, monkeypatch):
+    from mpt import explore as explore_module
+
+    problem, full = double_integrators[10]
+    assert full.status == SolveStatus.SOLVED and len(full) > 40
+    drain = explore_module._Exploration._drain
+
+    def drain_then_expire(self):
+        status = drain(self)
+        self.deadline = time.perf_counter() - 1.0  # the limit passes as the walk ends
+        return status
+
+    monkeypatch.setattr(explore_module._Exploration, "_drain", drain_then_expire)
+    monkeypatch.setattr(explore_module, "REPAIR_CHECK_EVERY", 1)
+    partial = mpt.solve_mpqp(problem, SolverSettings(time_limit=3600.0))
+    assert partial.status == SolveStatus.TIME_LIMIT
+    assert len(partial) == len(full)  # the walk's regions are kept
+    monkeypatch.undo()
+    assert mpt.solve_mpqp(problem, SolverSettings(time_limit=3600.0)).status == SolveStatus.SOLVED
