@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from mpt.oracle import QPOracle
+from mpt.oracle import ORACLES, QPOracle
 from mpt.partition import Partition
 from mpt.problem import MPQP
 
@@ -41,7 +41,10 @@ class CheckReport:
     oracle : str
         Online solver used.
     oracle_failures : int
-        Samples where the oracle reported neither a solution nor infeasibility reliably.
+        Samples where the oracle (and the referee, if any) reported neither a solution nor
+        infeasibility reliably.
+    refereed : int
+        Samples the referee solver answered because the oracle gave no verdict.
     """
 
     n_samples: int
@@ -56,6 +59,7 @@ class CheckReport:
     worst_kkt_region: int
     oracle: str
     oracle_failures: int = 0
+    refereed: int = 0
     errors: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False)
 
     def passed(self, error_tol: float = 1e-7, kkt_tol: float = 1e-7) -> bool:
@@ -82,6 +86,7 @@ class CheckReport:
             "worst_kkt_region": self.worst_kkt_region,
             "oracle": self.oracle,
             "oracle_failures": self.oracle_failures,
+            "refereed": self.refereed,
         }
 
 
@@ -92,6 +97,7 @@ def check_partition(
     rng: np.random.Generator,
     oracle: str = "daqp",
     extra_points: np.ndarray | None = None,
+    referee: str | None = "auto",
 ) -> CheckReport:
     """Compare a partition with a tight online QP at sampled parameters and check its invariants.
 
@@ -108,6 +114,10 @@ def check_partition(
         The online solver.
     extra_points : (P, n_theta) array_like, optional
         More parameters to check (e.g. closed-loop trajectories, facet neighbourhoods).
+    referee : {"auto", "daqp", "clarabel", "osqp"} or None
+        A second solver asked where the oracle gives no verdict (an active-set solver can
+        cycle or misjudge feasibility on nearly degenerate QPs); ``"auto"``: Clarabel, or
+        DAQP when the oracle is Clarabel; None: no referee.
 
     Returns
     -------
@@ -125,12 +135,22 @@ def check_partition(
     if extra_points is not None:
         extra = np.asarray(extra_points, dtype=float).reshape(-1, problem.n_theta)
         theta = np.vstack([theta, np.clip(extra, problem.theta_lo, problem.theta_hi)])
+    if referee is not None and referee != "auto" and referee not in ORACLES:
+        raise ValueError(f"referee must be 'auto', one of {ORACLES} or None; got {referee!r}")
     qp = QPOracle(problem, oracle)
+    if referee == "auto":
+        referee = "daqp" if oracle == "clarabel" else "clarabel"
+    second: QPOracle | None = None
+    refereed = 0
     z_qp = np.full((theta.shape[0], problem.n_z), np.nan)
     feasible = np.zeros(theta.shape[0], dtype=bool)
     infeasible = np.zeros(theta.shape[0], dtype=bool)
     for i, t in enumerate(theta):
         sol = qp.solve(t)
+        if not sol.solved and not sol.infeasible and referee is not None:
+            second = second or QPOracle(problem, referee)
+            sol = second.solve(t)
+            refereed += 1
         feasible[i], infeasible[i] = sol.solved, sol.infeasible
         if sol.solved:
             z_qp[i] = sol.z
@@ -158,6 +178,7 @@ def check_partition(
         oracle=oracle,
         errors=err,
         oracle_failures=int(np.count_nonzero(~feasible & ~infeasible)),
+        refereed=refereed,
     )
 
 

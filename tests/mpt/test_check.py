@@ -129,3 +129,30 @@ def test_daqp_oracle_on_badly_scaled_rows_solution():
     sol = mpt.QPOracle(problem, "daqp").solve(theta)
     assert sol.solved
     assert problem.constraint_slack(sol.z, theta).min() >= -1e-9
+
+
+def test_a_second_solver_answers_where_the_oracle_gives_no_verdict(di5, monkeypatch):
+    from mpt import oracle as oracle_module
+
+    problem, partition = di5
+    setup = oracle_module.QPOracle._setup_daqp
+
+    def flaky_daqp(self):
+        solve = setup(self)
+        calls = {"n": 0}
+
+        def every_third_fails(theta):
+            calls["n"] += 1
+            if calls["n"] % 3 == 0:  # no verdict: neither solved nor infeasible
+                return oracle_module.QPSolution(np.full(problem.n_z, np.nan), np.full(problem.n_constraints, np.nan), False)
+            return solve(theta)
+
+        return every_third_fails
+
+    monkeypatch.setattr(oracle_module.QPOracle, "_setup_daqp", flaky_daqp)
+    refereed = mpt.check_partition(problem, partition, 600, np.random.default_rng(4))
+    assert refereed.refereed == 200 and refereed.oracle_failures == 0 and refereed.passed()
+    alone = mpt.check_partition(problem, partition, 600, np.random.default_rng(4), referee=None)
+    assert alone.refereed == 0 and alone.oracle_failures == 200
+    with pytest.raises(ValueError, match="referee"):
+        mpt.check_partition(problem, partition, 10, np.random.default_rng(4), referee="gurobi")
