@@ -22,8 +22,9 @@ N_PROBLEMS = 100
 SUBSET = [3, 10, 12, 14, 15, 20, 29, 34, 42, 65, 69, 80, 98]
 N_SAMPLES = 2000
 SLOW_TIME_LIMIT = 1800.0
-# per problem; 96 of the 100 solve within 300 s on the reference machine, the largest four (cdc-032,
-# -035, -050, -094: about 0.9-2 million regions) take several minutes each (benchmarks/BENCHMARKS.md)
+# per problem; 96 of the 100 solve within 300 s on the reference machine, cdc-032 and cdc-050 (0.86 and
+# 0.96 million regions) in about 15 minutes each; cdc-035 and cdc-094 do not finish in this limit
+# (cdc-094: 4.17 million regions after 1,800 s, its frontier still growing; benchmarks/BENCHMARKS.md)
 
 
 def test_cdc_file_reads_as_100_mpqps(cdc_problems):
