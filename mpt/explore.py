@@ -467,7 +467,7 @@ REPAIR_CHECK_EVERY = 1024
 
 OPPOSITE_CHECK_MAX = 64
 """The coverage repair tests a probe point against the regions across its facet's hyperplane only
-when there are at most this many (on cdc-032 single hyperplanes bound ~10^5 regions)."""
+when there are at most this many (on cdc-050 one hyperplane bounds 8,496 regions)."""
 
 HYPERPLANE_GRID = 2.0**-20
 """Grid of the hyperplane keys: rows ``[a, b]`` (unit ``a``) rounded to it before hashing."""
