@@ -206,21 +206,37 @@ def kkt_residual(
     -------
     float
     """
-    H, G = problem.H, problem.G
-    act = list(active)
-    q = problem.f + problem.F @ theta
-    grad = H @ z + q + (G[act].T @ lam if act else 0.0)
-    scale = 1.0 + np.max(np.abs(H @ z)) + np.max(np.abs(q)) + (np.max(np.abs(G[act].T @ lam)) if act else 0.0)
-    rhs = problem.w + problem.S @ theta
-    slack = rhs - G @ z if G.shape[0] else np.zeros(0)
-    row_scale = 1.0 + np.abs(rhs) + (np.abs(G) @ np.abs(z) if G.shape[0] else 0.0)
-    terms = [np.max(np.abs(grad)) / scale]
-    if slack.size:
-        terms.append(float(np.max(np.maximum(-slack, 0.0) / row_scale)))
-    if act:
-        terms.append(float(np.max(np.abs(slack[act]) / row_scale[act])))
-        terms.append(float(np.max(np.maximum(-lam, 0.0)) / (1.0 + np.max(np.abs(lam)))))
-    return float(max(terms))
+    act = np.asarray(list(active), dtype=np.intp)
+    z = np.asarray(z, dtype=float)[None, :]
+    theta = np.asarray(theta, dtype=float)[None, :]
+    return float(_kkt_batch(problem, theta, z, np.zeros(act.size, dtype=np.intp), act, np.asarray(lam, dtype=float))[0])
+
+
+def _kkt_batch(
+    problem: MPQP, theta: np.ndarray, z: np.ndarray, owner: np.ndarray, act: np.ndarray, lam: np.ndarray
+) -> np.ndarray:
+    """:func:`kkt_residual` of ``P`` pairs at once: ``theta`` (P, n_theta), ``z`` (P, n_z); multiplier
+    ``lam[k]`` of row ``act[k]`` belongs to pair ``owner[k]`` (non-decreasing). Returns (P,)."""
+    H, G, F, f, S, w = problem.H, problem.G, problem.F, problem.f, problem.S, problem.w
+    P = z.shape[0]
+    q = f + theta @ F.T
+    Hz = z @ H.T
+    GtLam = np.zeros_like(z)
+    np.add.at(GtLam, owner, G[act] * lam[:, None])
+    scale = 1.0 + np.abs(Hz).max(axis=1) + np.abs(q).max(axis=1) + np.abs(GtLam).max(axis=1)
+    res = np.abs(Hz + q + GtLam).max(axis=1) / scale
+    if G.shape[0]:
+        rhs = w + theta @ S.T
+        slack = rhs - z @ G.T
+        row_scale = 1.0 + np.abs(rhs) + np.abs(z) @ np.abs(G).T
+        res = np.maximum(res, np.max(np.maximum(-slack, 0.0) / row_scale, axis=1))
+        if act.size:
+            tight = np.abs(slack[owner, act]) / row_scale[owner, act]
+            lam_scale = np.zeros(P)
+            np.maximum.at(lam_scale, owner, np.abs(lam))
+            negative = np.maximum(-lam, 0.0) / (1.0 + lam_scale[owner])
+            np.maximum.at(res, owner, np.maximum(tight, negative))
+    return res
 
 
 def kkt_residuals(problem: MPQP, partition: Partition, chunk: int = 16384) -> tuple[np.ndarray, int]:
@@ -238,35 +254,16 @@ def kkt_residuals(problem: MPQP, partition: Partition, chunk: int = 16384) -> tu
     """
     N = len(partition)
     out = np.zeros(N)
-    H, G, F, f, S, w = problem.H, problem.G, problem.F, problem.f, problem.S, problem.w
-    absG = np.abs(G)
     offsets = partition.active_offsets
     for lo in range(0, N, chunk):
         hi = min(N, lo + chunk)
         c = partition.centres_unit[lo:hi]
         laws = partition.laws_unit[lo:hi]
         z = np.einsum("pij,pj->pi", laws[:, :, :-1], c) + laws[:, :, -1]
-        theta = partition.normalization.from_unit(c)
-        q = f + theta @ F.T
-        Hz = z @ H.T
         a_lo, a_hi = int(offsets[lo]), int(offsets[hi])
-        act = partition.active_indices[a_lo:a_hi]
-        lam = partition.lambda_centres[a_lo:a_hi]
         owner = np.repeat(np.arange(hi - lo), np.diff(offsets[lo : hi + 1]))
-        GtLam = np.zeros_like(z)
-        np.add.at(GtLam, owner, G[act] * lam[:, None])
-        scale = 1.0 + np.abs(Hz).max(axis=1) + np.abs(q).max(axis=1) + np.abs(GtLam).max(axis=1)
-        res = np.abs(Hz + q + GtLam).max(axis=1) / scale
-        if G.shape[0]:
-            rhs = w + theta @ S.T
-            slack = rhs - z @ G.T
-            row_scale = 1.0 + np.abs(rhs) + np.abs(z) @ absG.T
-            res = np.maximum(res, np.max(np.maximum(-slack, 0.0) / row_scale, axis=1))
-            if act.size:
-                tight = np.abs(slack[owner, act]) / row_scale[owner, act]
-                lam_scale = np.zeros(hi - lo)
-                np.maximum.at(lam_scale, owner, np.abs(lam))
-                negative = np.maximum(-lam, 0.0) / (1.0 + lam_scale[owner])
-                np.maximum.at(res, owner, np.maximum(tight, negative))
-        out[lo:hi] = res
+        out[lo:hi] = _kkt_batch(
+            problem, partition.normalization.from_unit(c), z, owner,
+            partition.active_indices[a_lo:a_hi].astype(np.intp), partition.lambda_centres[a_lo:a_hi],
+        )  # fmt: skip
     return out, (int(np.argmax(out)) if N else -1)
