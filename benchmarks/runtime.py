@@ -68,9 +68,10 @@ def _median_per_call(fn, items, repeats: int) -> float:
 
 def _tests_on_path(table, theta: np.ndarray) -> np.ndarray:
     """Half-plane tests of each parameter's evaluation, as the C runtime makes them: the splits on
-    the tree path, then at a list leaf the rows of the regions checked (a region is left at its
-    first violated row; pass 2, when no region holds, tests every row of the list again)."""
+    the tree path, then at a list leaf the tested rows (list masks) of the regions checked (a region
+    is left at its first violated row; pass 2, when no region holds, tests them all again)."""
     from uqh_empc.runtime.tableformat import LIST_LEAF
+    from uqh_empc.runtime.tables import _tested
 
     a = table.arrays
     count = np.zeros(theta.shape[0], dtype=np.int64)
@@ -84,8 +85,10 @@ def _tests_on_path(table, theta: np.ndarray) -> np.ndarray:
             continue
         g = int(a["node_next"][k])
         all_rows = 0
-        for r in a["list_regions"][a["list_offsets"][g] : a["list_offsets"][g + 1]]:
+        for e in range(int(a["list_offsets"][g]), int(a["list_offsets"][g + 1])):
+            r = a["list_regions"][e]
             refs = a["region_rows"][a["region_offsets"][r] : a["region_offsets"][r + 1]]
+            refs = refs[_tested(a["list_masks"][e], np.arange(refs.size))]
             rows = a["hyperplanes"][np.abs(refs) - 1] * np.where(refs > 0, 1.0, -1.0)[:, None]
             violated = np.flatnonzero(rows[:, :-1] @ t - rows[:, -1] > table.list_tolerance)
             count[p] += violated[0] + 1 if violated.size else refs.size

@@ -117,8 +117,12 @@ class RegionTree:
     depth : int
         Largest number of split tests on a root-to-leaf path.
     worst_case_tests : int
-        Largest number of hyperplane tests of a query (splits plus every row of a list).
+        Largest number of hyperplane tests of a query (splits plus every tested row of a list).
     stats : dict
+    list_masks : (C,) uint32 ndarray or None
+        Rows of each list entry's region that are tested in its leaf's cell
+        (:func:`mpt.cell_rows.select_cell_rows`): row ``i`` of the region is tested when
+        ``i >= 32`` or bit ``i`` is set. None: every row.
     """
 
     hyperplanes: np.ndarray
@@ -129,10 +133,24 @@ class RegionTree:
     depth: int
     worst_case_tests: int
     stats: dict[str, Any] = field(default_factory=dict)
+    list_masks: np.ndarray | None = None
 
     @property
     def n_nodes(self) -> int:
         return int(self.node_hp.shape[0])
+
+    def node_depths(self) -> np.ndarray:
+        """Number of split tests from the root to every node, shape (K,)."""
+        depth = np.zeros(self.n_nodes, dtype=np.int64)
+        for k in np.flatnonzero(self.node_hp >= 0):  # children come after their parent
+            c = int(self.node_next[k])
+            depth[c] = depth[c + 1] = depth[k] + 1
+        return depth
+
+    def tested_masks(self, entries: np.ndarray, n_cols: int) -> np.ndarray:
+        """Whether row ``i < n_cols`` of list entry ``entries[p]``'s region is tested, shape (P, n_cols)."""
+        masks = None if self.list_masks is None else self.list_masks[entries]
+        return masked_rows(masks, n_cols, np.size(entries))
 
     def leaf_of(self, unit: np.ndarray) -> np.ndarray:
         """Leaf node of each normalised point, vectorised over ``(P, n)``."""
@@ -155,16 +173,36 @@ class RegionTree:
         region = self.node_next[node].astype(np.int64)
         for i in np.flatnonzero(self.node_hp[node] == LIST_LEAF):
             g = int(region[i])
-            cands = self.list_regions[self.list_offsets[g] : self.list_offsets[g + 1]]
-            region[i] = pick_region(reduced, cands, unit[i], tol)
+            lo, hi = self.list_offsets[g], self.list_offsets[g + 1]
+            masks = None if self.list_masks is None else self.list_masks[lo:hi]
+            region[i] = pick_region(reduced, self.list_regions[lo:hi], unit[i], tol, masks)
         return region
 
 
-def pick_region(reduced: ReducedPartition, candidates: np.ndarray, t: np.ndarray, tol: float) -> int:
-    """The first candidate region holding ``t`` within ``tol``, else the least violated (first of ties)."""
+def masked_rows(masks: np.ndarray | None, n_cols: int, count: int = 1) -> np.ndarray:
+    """Whether row ``i < n_cols`` of each list entry's region is tested under its mask, shape (P, n_cols).
+
+    Row ``i`` is tested when ``i >= 32`` or bit ``i`` of the entry's mask is set; ``masks``
+    None means every row (of ``count`` entries).
+    """
+    if masks is None:
+        return np.ones((count, n_cols), dtype=bool)
+    i = np.arange(n_cols, dtype=np.uint32)
+    bits = (np.asarray(masks, dtype=np.uint32).reshape(-1)[:, None] >> np.minimum(i, np.uint32(31))[None, :]) & np.uint32(1)
+    return (bits == 1) | (i >= 32)[None, :]
+
+
+def pick_region(
+    reduced: ReducedPartition, candidates: np.ndarray, t: np.ndarray, tol: float, masks: np.ndarray | None = None
+) -> int:
+    """The first candidate region holding ``t`` within ``tol``, else the least violated (first of ties).
+
+    ``masks[i]`` selects the tested rows of candidate ``i`` (:func:`masked_rows`; None: every row).
+    """
     best, best_v = int(candidates[0]), np.inf
-    for r in candidates:
+    for i, r in enumerate(candidates):
         rows = reduced.region_halfspaces(int(r))
+        rows = rows[masked_rows(None if masks is None else masks[i : i + 1], rows.shape[0])[0]]
         v = float(np.max(rows[:, :-1] @ t - rows[:, -1])) if rows.shape[0] else -np.inf
         if v <= tol:
             return int(r)

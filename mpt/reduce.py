@@ -93,6 +93,14 @@ class ReducedPartition:
         refs = self.region_rows[self.region_offsets[r] : self.region_offsets[r + 1]]
         return _signed_rows(self.hyperplanes, refs)
 
+    def rows_of(self, regions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Indices into ``region_rows`` of the rows of ``regions`` (K,) concatenated, and their offsets (K + 1,)."""
+        regions = np.asarray(regions, dtype=np.int64)
+        offsets = self.region_offsets.astype(np.int64)
+        counts = offsets[regions + 1] - offsets[regions]
+        sub = np.concatenate([[0], np.cumsum(counts)])
+        return np.repeat(offsets[regions] - sub[:-1], counts) + np.arange(int(sub[-1])), sub
+
     def all_halfspaces(self) -> np.ndarray:
         """Half-spaces of every region, concatenated in region order, shape ``(Q, n + 1)``."""
         return _signed_rows(self.hyperplanes, self.region_rows)

@@ -114,40 +114,79 @@ static int uqh_empc_span(const int32_t *o, int32_t i, int32_t length, int32_t *l
     return *lo >= 0 && *hi >= *lo && *hi <= length;
 }
 
-/* The rows of region r at t, v = a . t - b (or b - a . t), in the contract's order: *held is 1
- * when every row has v <= list_tol (also for a region without rows, *worst then untouched),
- * *worst the largest v of the rows tested: all of them, unless stop leaves the region at its
- * first row with v > list_tol. Returns 0 for a bad index. */
-static int uqh_empc_region_rows(const uqh_empc_controller *c, int32_t r, const uqh_empc_real *t, int stop,
-                                uqh_empc_real *worst, int *held)
+/* Index of the lowest set bit of m != 0 (portable: a de Bruijn multiply, no builtin; the
+ * product is taken in 64 bits and cut to 32, whatever the width of int). */
+static int32_t uqh_empc_lowest_bit(uint32_t m)
 {
-    const int32_t n = c->n_theta;
+    static const unsigned char position[32] = {0,  1,  28, 2,  29, 14, 24, 3, 30, 22, 20, 15, 25, 17, 4,  8,
+                                               31, 27, 13, 23, 21, 19, 16, 7, 26, 12, 18, 6,  11, 5,  10, 9};
+    const uint32_t low = m & (uint32_t)(0u - m);
+    return (int32_t)position[(uint32_t)(((uint64_t)low * UINT64_C(0x077CB531)) & UINT64_C(0xffffffff)) >> 27];
+}
+
+/* Row q of the region rows at t, in the contract's order: v = a . t - b (or b - a . t) updates
+ * *worst (the first tested row sets it) and *held. Returns 0 for an invalid reference, 2 when
+ * the scan may stop (stop and the row is violated), else 1. */
+static int uqh_empc_test_row(const uqh_empc_controller *c, int32_t q, const uqh_empc_real *t, int stop, int *first,
+                             uqh_empc_real *worst, int *held)
+{
+    const int32_t n = c->n_theta, ref = c->region_rows[q];
+    const uqh_empc_store *a;
+    uqh_empc_real s, v;
+    if (ref == 0 || ref < -c->n_hyperplanes || ref > c->n_hyperplanes) {
+        return 0; /* (so ref > INT32_MIN and -ref is defined) */
+    }
+    a = c->hyperplanes + (size_t)((ref > 0 ? ref : -ref) - 1) * (size_t)(n + 1);
+    s = uqh_empc_dot(a, t, n);
+    v = ref > 0 ? s - (uqh_empc_real)a[n] : (uqh_empc_real)a[n] - s;
+    if (*first || v > *worst) {
+        *worst = v;
+        *first = 0;
+    }
+    if (!(v <= c->list_tol)) {
+        *held = 0;
+        return stop ? 2 : 1;
+    }
+    return 1;
+}
+
+/* The rows of region r that mask selects (row i when i >= 32 or bit i is set) at t, lowest
+ * first: *held is 1 when every one has v <= list_tol, *worst is the largest v (left as is
+ * without a tested row). With stop, the scan ends at the first violated row. Returns 0 for
+ * an invalid region or row reference. */
+static int uqh_empc_region_rows(const uqh_empc_controller *c, int32_t r, uint32_t mask, const uqh_empc_real *t,
+                                int stop, uqh_empc_real *worst, int *held)
+{
     int32_t lo, hi, q;
+    int first = 1, code;
     *held = 1;
     if (r < 0 || r >= c->n_regions || !uqh_empc_span(c->region_offsets, r, c->len_region_rows, &lo, &hi)) {
         return 0;
     }
-    for (q = lo; q < hi; ++q) {
-        const int32_t ref = c->region_rows[q];
-        const uqh_empc_store *a;
-        uqh_empc_real s, v;
-        if (ref == 0 || ref < -c->n_hyperplanes || ref > c->n_hyperplanes) {
-            return 0; /* (so ref > INT32_MIN and -ref is defined) */
+    if (hi - lo < 32) {
+        mask &= ((uint32_t)1 << (hi - lo)) - 1u; /* bits beyond the region's rows select nothing */
+    }
+    while (mask != 0) { /* the selected rows among the first 32 */
+        q = lo + uqh_empc_lowest_bit(mask);
+        mask &= mask - 1u;
+        code = uqh_empc_test_row(c, q, t, stop, &first, worst, held);
+        if (code != 1) {
+            return code != 0;
         }
-        a = c->hyperplanes + (size_t)((ref > 0 ? ref : -ref) - 1) * (size_t)(n + 1);
-        s = uqh_empc_dot(a, t, n);
-        v = ref > 0 ? s - (uqh_empc_real)a[n] : (uqh_empc_real)a[n] - s;
-        if (q == lo || v > *worst) {
-            *worst = v;
-        }
-        if (!(v <= c->list_tol)) {
-            *held = 0;
-            if (stop) {
-                break;
-            }
+    }
+    for (q = lo + 32; q < hi; ++q) { /* every row from 32 on */
+        code = uqh_empc_test_row(c, q, t, stop, &first, worst, held);
+        if (code != 1) {
+            return code != 0;
         }
     }
     return 1;
+}
+
+/* The mask of list entry e (every row without list masks). */
+static uint32_t uqh_empc_entry_mask(const uqh_empc_controller *c, int32_t e)
+{
+    return c->list_masks != NULL ? c->list_masks[e] : ~(uint32_t)0;
 }
 
 /* The region of list g at t: the first holding t, else the least violated (first of ties). */
@@ -160,7 +199,7 @@ static int32_t uqh_empc_pick(const uqh_empc_controller *c, int32_t g, const uqh_
         return UQH_EMPC_BAD;
     }
     for (e = lo; e < hi; ++e) { /* pass 1 */
-        if (!uqh_empc_region_rows(c, c->list_regions[e], t, 1, &worst, &held)) {
+        if (!uqh_empc_region_rows(c, c->list_regions[e], uqh_empc_entry_mask(c, e), t, 1, &worst, &held)) {
             return UQH_EMPC_BAD;
         }
         if (held) {
@@ -169,7 +208,7 @@ static int32_t uqh_empc_pick(const uqh_empc_controller *c, int32_t g, const uqh_
     }
     /* pass 2: t is in none of them (a numerical gap); each has a row, else it would hold */
     for (e = lo; e < hi; ++e) {
-        (void)uqh_empc_region_rows(c, c->list_regions[e], t, 0, &worst, &held); /* indices checked in pass 1 */
+        (void)uqh_empc_region_rows(c, c->list_regions[e], uqh_empc_entry_mask(c, e), t, 0, &worst, &held); /* checked in pass 1 */
         if (e == lo || worst < least) {
             least = worst;
             best = c->list_regions[e];
@@ -360,7 +399,7 @@ int uqh_empc_check(const uqh_empc_controller *c)
     for (r = 0; r < c->n_regions; ++r) {
         /* the rows' references, at the centre t = 0 (the values do not matter) */
         static const uqh_empc_real zero[UQH_EMPC_MAX_THETA] = {0};
-        if (!uqh_empc_region_rows(c, r, zero, 0, &worst, &held)) {
+        if (!uqh_empc_region_rows(c, r, ~(uint32_t)0, zero, 0, &worst, &held)) {
             return UQH_EMPC_STATUS_BAD_TABLE;
         }
         for (j = 0; j < c->n_u; ++j) {
@@ -382,12 +421,16 @@ int uqh_empc_worst_case_tests(const uqh_empc_controller *c)
     for (g = 0; g < c->n_lists; ++g) {
         int32_t rows = 0;
         for (e = c->list_offsets[g]; e < c->list_offsets[g + 1]; ++e) {
-            const int32_t r = c->list_regions[e];
-            const int32_t count = c->region_offsets[r + 1] - c->region_offsets[r];
-            if (count > INT32_MAX - rows) {
+            const int32_t r = c->list_regions[e], count = c->region_offsets[r + 1] - c->region_offsets[r];
+            const uint32_t mask = uqh_empc_entry_mask(c, e);
+            int32_t i, tested = 0;
+            for (i = 0; i < count; ++i) { /* the rows the entry tests */
+                tested += i >= 32 || ((mask >> i) & 1u) ? 1 : 0;
+            }
+            if (tested > INT32_MAX - rows) {
                 return -1;
             }
-            rows += count;
+            rows += tested;
         }
         if (rows > most) {
             most = rows;

@@ -4,7 +4,7 @@
  * Fixed, reviewed code: the tables come as data-only files written by
  * `uqh-empc export-c` (static const arrays and one uqh_empc_controller descriptor per
  * controller). The evaluator implements the point-location contract of
- * docs/table-format.md ("Point location (the runtime contract)", schema 2) operation for
+ * docs/table-format.md ("Point location (the runtime contract)", schema 3) operation for
  * operation, so the double build is bit-for-bit equal to a scalar reference loop.
  *
  * Needs only <stdint.h> and <stddef.h>: no malloc, no stdio, no recursion, no libm.
@@ -38,12 +38,14 @@
 extern "C" {
 #endif
 
-/* 3.0: uqh_empc_evaluate returns the status and writes the (int64) law index to an
+/* 4.0: list masks (schema 3): a list entry tests only the rows of its region that its mask
+ * selects (the descriptor gains list_masks after list_regions).
+ * 3.0: uqh_empc_evaluate returns the status and writes the (int64) law index to an
  * out-parameter (2.x returned the law index as an int, limited to 2^31 - 1). */
-#define UQH_EMPC_VERSION_MAJOR 3
+#define UQH_EMPC_VERSION_MAJOR 4
 #define UQH_EMPC_VERSION_MINOR 0
 /** Table-format schema the evaluator implements (docs/table-format.md). */
-#define UQH_EMPC_SCHEMA 2
+#define UQH_EMPC_SCHEMA 3
 
 /* Status codes: the values of uqh_empc.runtime.Status (a test parses these lines).
  * uqh_empc_evaluate returns UQH_EMPC_STATUS_OK (0) or the negated status. */
@@ -130,6 +132,8 @@ typedef struct uqh_empc_controller {
     const int32_t *node_next;        /* [n_nodes] left child (right = left + 1), a leaf's region, a list */
     const int32_t *list_offsets;     /* [n_lists + 1] list g: list_regions[list_offsets[g] .. list_offsets[g+1]) */
     const int32_t *list_regions;     /* [len_list_regions] the lists' regions, in check order */
+    const uint32_t *list_masks;      /* [len_list_regions] rows an entry tests: row i of its region when
+                                      * i >= 32 or bit i is set; NULL: every row */
     const uqh_empc_store *hyperplanes;  /* [n_hyperplanes][n_theta + 1]: facet a . t <= b */
     const int32_t *region_offsets;      /* [n_regions + 1] region r: region_rows[region_offsets[r] .. [r+1]) */
     const int32_t *region_rows;         /* [len_region_rows] +(h+1): a_h . t <= b_h; -(h+1): the reverse */

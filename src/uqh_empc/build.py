@@ -18,6 +18,8 @@ import numpy as np
 
 import mpt
 from mpt.kdtree import RegionTreeSettings, build_region_tree
+from mpt.cell_rows import select_cell_rows
+from mpt.query_order import QueryOrderSettings, order_for_queries, sampled_tests
 from mpt.reduce import reduce_partition
 from uqh_empc import __version__
 from uqh_empc.config import Config
@@ -45,6 +47,8 @@ class BuildSettings:
     ----------
     solver : mpt.SolverSettings
     tree : mpt.kdtree.RegionTreeSettings
+    query_order : mpt.query_order.QueryOrderSettings
+        The sampled check order of the tree's lists and of the regions' rows (fewer tests per query).
     check_samples : int
         Uniform samples of the sampled equivalence check of each controller (0: no check).
     check_seed : int
@@ -56,6 +60,7 @@ class BuildSettings:
 
     solver: mpt.SolverSettings = field(default_factory=mpt.SolverSettings)
     tree: RegionTreeSettings = field(default_factory=RegionTreeSettings)
+    query_order: QueryOrderSettings = field(default_factory=QueryOrderSettings)
     check_samples: int = 10_000
     check_seed: int = 0
     box_tolerance: float = fmt.BOX_TOLERANCE
@@ -65,6 +70,7 @@ class BuildSettings:
         return {
             "solver": self.solver.record(),
             "tree": self.tree.record(),
+            "query_order": self.query_order.record(),
             "check_samples": self.check_samples,
             "check_seed": self.check_seed,
         }
@@ -147,6 +153,10 @@ def build_controller(
     t3 = time.perf_counter()
     tree = build_region_tree(reduced, settings.tree)
     timings["tree"] = time.perf_counter() - t3
+    t4 = time.perf_counter()
+    reduced, tree = order_for_queries(reduced, tree, settings.query_order)
+    tree = select_cell_rows(reduced, tree)
+    timings["query_order"] = time.perf_counter() - t4
     arrays = _arrays(reduced, tree, spec, qp)
     timings["total"] = time.perf_counter() - t0
     st = tree.stats
@@ -165,6 +175,7 @@ def build_controller(
         "depth_max": tree.depth,
         "depth_mean": round(st["depth_mean"], 3),
         "worst_case_tests": tree.worst_case_tests,
+        "sampled_tests_mean": round(sampled_tests(reduced, tree), 3),
     }
     return ControllerBuild(loop, mode, arrays, counts, timings, check, partition.stats.as_dict())
 
@@ -184,6 +195,7 @@ def _arrays(reduced, tree, spec, qp) -> dict[str, np.ndarray]:
         "tree_depth": np.array([tree.depth]),
         "list_offsets": tree.list_offsets,
         "list_regions": tree.list_regions,
+        "list_masks": tree.list_masks,
         "hyperplanes": reduced.hyperplanes,
         "region_offsets": reduced.region_offsets,
         "region_rows": reduced.region_rows,

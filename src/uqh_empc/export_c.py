@@ -2,7 +2,7 @@
 
 Per controller a data-only ``uqh_empc_<loop>_<j>.c`` (static const arrays and one
 ``uqh_empc_controller`` descriptor: the region search tree, its lists, the critical regions'
-half-spaces and laws of table-format schema 2) and its ``.h`` (the descriptor's declaration and
+half-spaces and laws of table-format schema 3) and its ``.h`` (the descriptor's declaration and
 macros); for the set ``uqh_empc_tables.h`` / ``.c`` (every descriptor by mode, the switching data, the
 set's sha256) and ``uqh_empc_golden.h`` (golden vectors: sampled parameters with the numpy
 evaluator's first move and law index, and mode-selection cases, replayed by
@@ -49,12 +49,13 @@ and the region checks of its list), so that its law is the same in float compute
 GOLDEN_SEED = 20240611
 
 DESCRIPTOR_ARRAYS = (
-    ("center", True), ("inv_scale", True), ("theta_lo", True), ("theta_hi", True), ("laws", True), ("tree_hp", True),
-    ("node_hp", False), ("node_next", False), ("list_offsets", False), ("list_regions", False), ("hyperplanes", True),
-    ("region_offsets", False), ("region_rows", False), ("region_law", False),
+    ("center", "float"), ("inv_scale", "float"), ("theta_lo", "float"), ("theta_hi", "float"), ("laws", "float"),
+    ("tree_hp", "float"), ("node_hp", "int32"), ("node_next", "int32"), ("list_offsets", "int32"),
+    ("list_regions", "int32"), ("list_masks", "uint32"), ("hyperplanes", "float"), ("region_offsets", "int32"),
+    ("region_rows", "int32"), ("region_law", "int32"),
 )  # fmt: skip
-"""The arrays of ``uqh_empc_controller`` in its field order, and whether each is a float array
-(written in the storage precision; the others are int32)."""
+"""The arrays of ``uqh_empc_controller`` in its field order, and their C type: "float" arrays are
+written in the storage precision, "int32" as int32_t, "uint32" (the list masks) as uint32_t."""
 
 _INT32_MAX = 2**31 - 1
 _INT64_MAX = 2**63 - 1
@@ -150,11 +151,11 @@ def _floats(values: np.ndarray, precision: str, per_line: int) -> str:
     return "    " + ",\n    ".join(lines)
 
 
-def _ints(values: np.ndarray, per_line: int = 16) -> str:
-    flat = np.asarray(values, dtype=np.int64).ravel()
+def _ints(values: np.ndarray, per_line: int = 16, suffix: str = "") -> str:
+    flat = np.asarray(values).ravel()
     if flat.size == 0:
-        return "    0"
-    items = [str(int(v)) for v in flat]
+        return f"    0{suffix}"
+    items = [f"{int(v)}{suffix}" for v in flat.tolist()]
     lines = [", ".join(items[i : i + per_line]) for i in range(0, len(items), per_line)]
     return "    " + ",\n    ".join(lines)
 
@@ -169,8 +170,8 @@ def _int32(table: ControllerTable, name: str) -> np.ndarray:
 def worst_case_tests(table: ControllerTable) -> int:
     """Largest number of half-plane tests of one evaluation, computed from the arrays.
 
-    Over the leaves: the leaf's depth plus, for a list leaf, the rows of every region of its
-    list (the manifest's ``counts["worst_case_tests"]``; a pass 2, in a numerical gap between
+    Over the leaves: the leaf's depth plus, for a list leaf, the tested rows of every entry of
+    its list (the manifest's ``counts["worst_case_tests"]``; a pass 2, in a numerical gap between
     regions, tests the list's rows once more).
 
     Parameters
@@ -186,7 +187,7 @@ def worst_case_tests(table: ControllerTable) -> int:
     depth = np.zeros(hp.size, dtype=np.int64)
     for k in np.flatnonzero(hp >= 0):  # children follow their parents: one forward pass
         depth[nxt[k]] = depth[nxt[k] + 1] = depth[k] + 1
-    rows = np.diff(a["region_offsets"])[a["list_regions"]]
+    rows = table.entry_rows()
     list_rows = np.add.reduceat(rows, a["list_offsets"][:-1]) if rows.size else np.zeros(0, dtype=np.int64)
     is_list = hp == fmt.LIST_LEAF
     depth[is_list] += list_rows[nxt[is_list]]
@@ -265,7 +266,7 @@ def _controller_files(table_set: TableSet, table: ControllerTable, precision: st
         f"#define {macro}_N_NODES {dims['n_nodes']}\n"
         f"#define {macro}_N_REGIONS {dims['n_regions']}\n"
         "/* worst-case number of half-plane tests of one evaluation (the largest leaf depth plus,\n"
-        " * for a list leaf, the rows of its list's regions; a pass 2, in a numerical gap between\n"
+        " * for a list leaf, the rows its list tests (list masks); a pass 2, in a numerical gap between\n"
         " * regions, tests the list's rows once more: uqh_empc_worst_case_tests) */\n"
         f"#define {macro}_WORST_CASE_TESTS {worst}\n"
         f"#define {macro}_BYTES_DOUBLE {bytes_d}\n"
@@ -277,10 +278,12 @@ def _controller_files(table_set: TableSet, table: ControllerTable, precision: st
 
     body = _banner(f"{sym}.c - the {loop} controller of mode {mode}.", table_set, precision)
     body += f'#include "{sym}.h"\n\n'
-    for name, is_float in DESCRIPTOR_ARRAYS:
+    for name, kind in DESCRIPTOR_ARRAYS:
         values = a[name]
-        if is_float:
+        if kind == "float":
             ctype, text = "uqh_empc_store", _floats(values, precision, w if values.ndim == 2 else 4)
+        elif kind == "uint32":
+            ctype, text = "uint32_t", _ints(values, suffix="u", per_line=12)
         else:
             ctype, text = "int32_t", _ints(_int32(table, name))
         body += f"static const {ctype} {sym}_{name}[{max(values.size, 1)}] = {{\n{text}\n}};\n\n"
@@ -386,8 +389,8 @@ def _margin(table: ControllerTable, t: np.ndarray) -> float:
         k = int(a["node_next"][k]) + (0 if s <= row[-1] else 1)
     if int(a["node_hp"][k]) == fmt.LIST_LEAF:
         g = int(a["node_next"][k])
-        for r in a["list_regions"][a["list_offsets"][g] : a["list_offsets"][g + 1]]:
-            v = table.violation(int(r), t) - table.list_tolerance
+        for e in range(int(a["list_offsets"][g]), int(a["list_offsets"][g + 1])):
+            v = table.entry_violation(e, t) - table.list_tolerance
             margin = min(margin, abs(v))
             if v <= 0:
                 return margin

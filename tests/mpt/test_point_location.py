@@ -43,12 +43,16 @@ def _assert_tree_shape(tree):
     assert np.all(np.diff(tree.list_offsets) >= 1)
 
 
-def _assert_tree_matches(tree, reduced, unit):
-    """The region tree's first move equals the sequential search's wherever that finds a region."""
+def _assert_tree_matches(tree, reduced, unit, tree_reduced=None):
+    """The region tree's first move equals the sequential search's wherever that finds a region.
+
+    ``tree_reduced``: the partition the tree locates in, if not ``reduced`` (the same regions with
+    their rows reordered, :func:`mpt.query_order.order_for_queries`)."""
+    tree_reduced = reduced if tree_reduced is None else tree_reduced
     seq = reduced.locate(unit, 1e-9)
     ok = seq >= 0
-    got = tree.locate(unit[ok], reduced)
-    err = np.abs(_first_move(reduced, got, unit[ok]) - _first_move(reduced, seq[ok], unit[ok]))
+    got = tree.locate(unit[ok], tree_reduced)
+    err = np.abs(_first_move(tree_reduced, got, unit[ok]) - _first_move(reduced, seq[ok], unit[ok]))
     assert err.max() <= LAW_ERROR
 
 

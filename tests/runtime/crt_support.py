@@ -205,9 +205,12 @@ def reference_scalar(table, theta) -> tuple[int, list[float], list[int], int]:
             s += row[i] * t[i]
         return s
 
-    def worst(r: int) -> float:  # the largest violation of region r's rows
+    def worst(e: int) -> float:  # the largest violation of the rows list entry e tests
+        r, mask = int(a["list_regions"][e]), int(a["list_masks"][e])
         v = []
-        for ref in a["region_rows"][a["region_offsets"][r] : a["region_offsets"][r + 1]].tolist():
+        for i, ref in enumerate(a["region_rows"][a["region_offsets"][r] : a["region_offsets"][r + 1]].tolist()):
+            if i < 32 and not (mask >> i) & 1:
+                continue  # a row the entry does not test
             row = a["hyperplanes"][abs(ref) - 1].tolist()
             v.append(dot(row) - row[n] if ref > 0 else row[n] - dot(row))
         return max(v, default=-math.inf)
@@ -224,9 +227,9 @@ def reference_scalar(table, theta) -> tuple[int, list[float], list[int], int]:
     region = int(a["node_next"][k])
     if int(a["node_hp"][k]) == LIST_LEAF:
         g = region
-        cands = a["list_regions"][a["list_offsets"][g] : a["list_offsets"][g + 1]].tolist()
-        held = [c for c in cands if worst(c) <= table.list_tolerance]
-        region = held[0] if held else min(cands, key=worst)  # min: the first of ties
+        entries = range(int(a["list_offsets"][g]), int(a["list_offsets"][g + 1]))
+        held = [e for e in entries if worst(e) <= table.list_tolerance]
+        region = int(a["list_regions"][held[0] if held else min(entries, key=worst)])  # min: the first of ties
     du0, laws = [], []
     for j in range(table.n_u):
         law = int(a["region_law"][region, j])
@@ -278,6 +281,9 @@ def _pick_lists(table, t: np.ndarray, lists: np.ndarray) -> tuple[np.ndarray, np
         s = _dot_gather(a["hyperplanes"], h, t, live[pair])
         b = a["hyperplanes"][h, -1]
         v = np.where(ref > 0, s - b, b - s)
+        local = q - r0[pair]  # the row's index in its region: tested if >= 32 or its mask bit is set
+        mask = a["list_masks"][lo[live] + rank][pair]
+        v[(local < 32) & ((mask >> np.minimum(local, 31).astype(np.uint32)) & np.uint32(1) == 0)] = -np.inf
         worst = np.full(cand.size, -np.inf)
         np.maximum.at(worst, pair, v)
         margin[live] = np.minimum(margin[live], np.abs(worst - tol))

@@ -81,9 +81,9 @@ def test_descriptors_check_and_worst_case(table_set, clibs, exports):
         entry = next(e for e in table_set.manifest["controllers"] if (e["loop"], e["mode"]) == (loop, mode))
         worst = entry["counts"]["worst_case_tests"]
         assert lib.uqh_empc_check(desc) == 0
-        # the C bound: the depth plus twice the largest list's rows (passes 1 and 2)
-        rows = np.diff(a["region_offsets"])
-        list_rows = [rows[a["list_regions"][lo:hi]].sum() for lo, hi in zip(a["list_offsets"][:-1], a["list_offsets"][1:])]
+        # the C bound: the depth plus twice the largest list's tested rows (passes 1 and 2)
+        rows = table.entry_rows()
+        list_rows = [rows[lo:hi].sum() for lo, hi in zip(a["list_offsets"][:-1], a["list_offsets"][1:])]
         bound = int(a["tree_depth"][0]) + 2 * int(max(list_rows, default=0))
         assert lib.uqh_empc_worst_case_tests(desc) == bound >= worst
         header = (exports["double"] / f"uqh_empc_{loop}_{mode}.h").read_text()

@@ -54,9 +54,9 @@ def test_export_files_and_contents(table_set, tmp_path):
         assert c.bytes_float == embedded_bytes(table, "float") + 4 * box
         body = (tmp_path / "c" / f"{c.symbol}.c").read_text()
         # every array of the descriptor reads back exactly (floats as the table's doubles)
-        for name, is_float in FIELDS:
+        for name, kind in FIELDS:
             text = re.search(rf"{c.symbol}_{name}\[\d+\] = \{{(.*?)\}};", body, re.S).group(1)
-            if is_float:
+            if kind == "float":
                 values = np.array([float.fromhex(x) for x in re.findall(r"-?0x[0-9a-fp.+-]+", text)])
             else:
                 values = np.array([int(x) for x in re.findall(r"-?\d+", text)])

@@ -42,6 +42,7 @@ def synthetic_arrays(loop: str, rng: np.random.Generator) -> dict[str, np.ndarra
         "tree_depth": np.ones(1, dtype=np.int32),
         "list_offsets": np.array([0, 2], dtype=np.int64),
         "list_regions": np.array([1, 2], dtype=np.int32),
+        "list_masks": np.array([2**32 - 1, 2**32 - 1], dtype=np.uint32),
         "hyperplanes": hp,
         "region_offsets": np.array([0, 1, 3, 5], dtype=np.int64),
         "region_rows": np.array([1, -1, 2, -1, -2], dtype=np.int32),

@@ -63,7 +63,7 @@ _INTS = ("n_theta", "n_u", "n_laws", "n_tree_hp", "n_nodes", "tree_depth", "n_li
          "len_center", "len_laws", "len_tree_hp", "len_nodes", "len_list_offsets", "len_list_regions",
          "len_hyperplanes", "len_region_offsets", "len_region_rows", "len_region_law")  # fmt: skip
 _POINTERS = ("center", "inv_scale", "theta_lo", "theta_hi", "laws", "tree_hp", "node_hp", "node_next", "list_offsets",
-             "list_regions", "hyperplanes", "region_offsets", "region_rows", "region_law")  # fmt: skip
+             "list_regions", "list_masks", "hyperplanes", "region_offsets", "region_rows", "region_law")  # fmt: skip
 """The int32 dimensions and lengths, and the arrays, of ``uqh_empc_controller`` in its field order."""
 
 
@@ -84,6 +84,7 @@ _FIELDS = len(_Controller._fields_)
 _SHIM = f"""
 #include <math.h>
 #include <stddef.h>
+#include <string.h>
 #include "uqh_empc.h"
 
 size_t uqh_empc_native_layout(size_t *offsets, size_t n)
@@ -96,6 +97,17 @@ size_t uqh_empc_native_layout(size_t *offsets, size_t n)
         offsets[i] = o[i];
     }}
     return sizeof(uqh_empc_controller);
+}}
+
+/* One parameter for the Python single call, with as few ctypes arguments as possible: du0 in
+ * out[0 .. n_u), the law index (int64, -1 unless OK) in the bytes of out[n_u]; OK (0) or the
+ * negated status. */
+int uqh_empc_native_one(const uqh_empc_controller *c, const double *theta, double *out)
+{{
+    int64_t index = -1;
+    const int r = uqh_empc_evaluate(c, theta, out, NULL, &index);
+    memcpy(out + c->n_u, &index, sizeof index);
+    return r;
 }}
 
 /* A batch of n parameters (row-major, n_theta each) in one call: du0 (n x n_u; NaN unless OK),
@@ -211,10 +223,8 @@ def _load() -> ctypes.CDLL:
     fn = lib.uqh_empc_evaluate
     fn.restype = ctypes.c_int
     fn.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
-    # the same function without argument conversion (called with ctypes objects only): faster
-    fast = lib["uqh_empc_evaluate"]  # item access makes a separate function object
-    fast.restype = ctypes.c_int
-    lib.uqh_empc_evaluate_noconv = fast
+    # the single call without argument conversion (called with ctypes objects and bytes only): faster
+    lib.uqh_empc_native_one.restype = ctypes.c_int
     lib.uqh_empc_native_batch.restype = None
     lib.uqh_empc_native_batch.argtypes = [ctypes.c_void_p, ctypes.c_longlong, ctypes.c_void_p, ctypes.c_void_p,
                                           ctypes.c_void_p, ctypes.c_void_p]  # fmt: skip
@@ -293,7 +303,8 @@ class NativeEvaluator:
         a = table.arrays
         keep = {}
         for name in _POINTERS:
-            dtype = np.float64 if a[name].dtype.kind == "f" else np.int32  # int64 offsets: exact in int32 (checked)
+            # int64 offsets: exact in int32 (checked); the list masks stay uint32
+            dtype = {"f": np.float64, "u": np.uint32}.get(a[name].dtype.kind, np.int32)
             arr = np.ascontiguousarray(a[name], dtype=dtype)
             keep[name] = arr if arr.size else np.zeros(1, dtype=dtype)
         d = _Controller(**descriptor_dims(table), box_tol=table.box_tolerance, list_tol=table.list_tolerance)
@@ -303,16 +314,16 @@ class NativeEvaluator:
         self._keep = keep  # the descriptor points into these arrays
         self._desc = d
         self._desc_arg = ctypes.c_void_p(ctypes.addressof(d))
-        self._fn = lib.uqh_empc_evaluate_noconv
+        self._fn = lib.uqh_empc_native_one
         self._batch = lib.uqh_empc_native_batch
         self._local = threading.local()  # per-thread argument buffers: the call is reentrant
         self.n_theta, self.n_u = table.n_theta, table.n_u
         self.shape = (self.n_theta,)
 
-    def _buffers(self) -> tuple[np.ndarray, ctypes.c_int64, ctypes.c_void_p, ctypes.c_void_p]:
-        du0 = np.empty(self.n_u)
-        law = ctypes.c_int64(-1)
-        buffers = (du0, law, ctypes.c_void_p(du0.ctypes.data), ctypes.c_void_p(ctypes.addressof(law)))
+    def _buffers(self) -> tuple[np.ndarray, ctypes.c_int64, ctypes.c_void_p]:
+        out = np.empty(self.n_u + 1)  # du0, then the law index's bytes (uqh_empc_native_one)
+        law = ctypes.c_int64.from_buffer(out, 8 * self.n_u)  # shares out's memory (and keeps it alive)
+        buffers = (out[: self.n_u], law, ctypes.c_void_p(out.ctypes.data))
         self._local.buffers = buffers
         return buffers
 
@@ -323,14 +334,14 @@ class NativeEvaluator:
         evaluator); ``law`` is the law index (a Python int: it may exceed 2^31).
         """
         try:
-            out, law, out_arg, law_arg = self._local.buffers
+            du0, law, out_arg = self._local.buffers
         except AttributeError:
-            out, law, out_arg, law_arg = self._buffers()
+            du0, law, out_arg = self._buffers()
         # theta goes in as bytes: ctypes passes a bytes object's buffer without a copy, and
         # tobytes() is cheaper than filling a fixed buffer; the outputs are per-thread buffers
-        r = self._fn(self._desc_arg, theta.tobytes(), out_arg, None, law_arg)  # OK (0) or the negated status
+        r = self._fn(self._desc_arg, theta.tobytes(), out_arg)  # OK (0) or the negated status
         if r == 0:
-            return out.copy(), 0, law.value
+            return du0.copy(), 0, law.value
         return np.full(self.n_u, np.nan), -r, -1
 
     def batch(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

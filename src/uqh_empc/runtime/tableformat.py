@@ -5,7 +5,7 @@ Numpy-only. See ``docs/table-format.md`` for the full description.
 
 from __future__ import annotations
 
-SCHEMA = 2
+SCHEMA = 3
 MANIFEST = "manifest.json"
 BUILD_LOG = "build-log.json"
 ZIP_DATE_TIME = (1980, 1, 1, 0, 0, 0)
@@ -49,6 +49,7 @@ ARRAYS: dict[str, tuple[str, int]] = {
     "tree_depth": ("<i4", 1),
     "list_offsets": ("<i8", 1),
     "list_regions": ("<i4", 1),
+    "list_masks": ("<u4", 1),
     "hyperplanes": ("<f8", 2),
     "region_offsets": ("<i8", 1),
     "region_rows": ("<i4", 1),

@@ -44,9 +44,19 @@ def _dot(rows: np.ndarray, t: np.ndarray) -> np.ndarray:
     return s
 
 
+def _tested(masks: np.ndarray, local: np.ndarray) -> np.ndarray:
+    """Whether row ``local`` of a region is tested under list mask ``masks`` (elementwise): ``local >= 64``
+    or bit ``local`` set (docs/table-format.md)."""
+    bit = (masks >> np.minimum(local, 31).astype(np.uint32)) & np.uint32(1)
+    return (bit == 1) | (local >= 32)
+
+
+_F8 = np.dtype(np.float64)
+
+
 def _real_array(theta: Any) -> np.ndarray:
     """``theta`` as a float64 array; a :class:`TypeError` naming ``theta`` if it holds no real numbers."""
-    if type(theta) is np.ndarray and theta.dtype == np.float64:
+    if type(theta) is np.ndarray and theta.dtype is _F8:
         return theta  # the common case, without asarray's argument handling
     try:
         return np.asarray(theta, dtype=np.float64)
@@ -175,6 +185,8 @@ class ControllerTable:
             self._fail("every list leaf must hold at least one region")
         if np.any(a["list_regions"] < 0) or np.any(a["list_regions"] >= n_regions):
             self._fail("list_regions references a region out of range")
+        if a["list_masks"].shape != a["list_regions"].shape:
+            self._fail(f"list_masks must have one mask per list entry ({a['list_regions'].shape[0]}); got {a['list_masks'].shape}")
         internal = hp >= 0
         idx = np.arange(K)
         if np.any(hp < fmt.LIST_LEAF) or np.any(hp >= a["tree_hp"].shape[0]):
@@ -224,17 +236,20 @@ class ControllerTable:
                 region[chunk] = self._pick_batch(region[chunk], t[chunk])
         return region
 
-    def _worst_violation(self, cand: np.ndarray, t: np.ndarray) -> np.ndarray:
-        """Largest row violation of region ``cand[i]`` at ``t[i]`` (``-inf`` without rows), shape (P,)."""
+    def _worst_violation(self, entries: np.ndarray, t: np.ndarray) -> np.ndarray:
+        """Largest violation of the tested rows of list entry ``entries[i]``'s region at ``t[i]``
+        (``-inf`` without tested rows), shape (P,)."""
         a = self.arrays
+        cand = a["list_regions"][entries].astype(np.int64)
         ro = a["region_offsets"]
         n_rows = ro[cand + 1] - ro[cand]
         pair = np.repeat(np.arange(cand.size), n_rows)
-        row = np.arange(pair.size) - np.repeat(np.cumsum(n_rows) - n_rows, n_rows) + ro[cand][pair]
-        refs = a["region_rows"][row]
+        local = np.arange(pair.size) - np.repeat(np.cumsum(n_rows) - n_rows, n_rows)
+        refs = a["region_rows"][ro[cand][pair] + local]
         hp = a["hyperplanes"][np.abs(refs) - 1]
         s = _dot(hp[:, :-1], t[pair])
         v = np.where(refs > 0, s - hp[:, -1], hp[:, -1] - s)
+        v[~_tested(a["list_masks"][entries][pair], local)] = -np.inf
         worst = np.full(cand.size, -np.inf)
         has = n_rows > 0  # pairs are contiguous runs of their rows
         if v.size:
@@ -263,7 +278,7 @@ class ControllerTable:
             if not live.size:
                 break
             cand = a["list_regions"][lo[live] + rank].astype(np.int64)
-            worst = self._worst_violation(cand, t[live])
+            worst = self._worst_violation(lo[live] + rank, t[live])
             holds = worst <= self.list_tolerance
             pick[live[holds]] = cand[holds]
             better = worst < best_v[live]
@@ -278,8 +293,9 @@ class ControllerTable:
         a = self.arrays
         point = np.repeat(np.arange(lists.size), n_cand)  # one entry per (point, candidate)
         starts = np.cumsum(n_cand) - n_cand
-        cand = a["list_regions"][np.arange(point.size) - starts[point] + lo[point]].astype(np.int64)
-        worst = self._worst_violation(cand, t[point])
+        entries = np.arange(point.size) - starts[point] + lo[point]
+        cand = a["list_regions"][entries].astype(np.int64)
+        worst = self._worst_violation(entries, t[point])
         holds = worst <= self.list_tolerance
         index = np.arange(cand.size)
         big = np.iinfo(np.int64).max
@@ -293,6 +309,19 @@ class ControllerTable:
         lo, hi = self.arrays["region_offsets"][r], self.arrays["region_offsets"][r + 1]
         rows = self._signed_rows[lo:hi]
         return float(np.max(rows[:, :-1] @ t - rows[:, -1], initial=-np.inf))
+
+    def entry_rows(self) -> np.ndarray:
+        """Number of rows each list entry tests (its region's rows under its mask), shape (C,) int64."""
+        a = self.arrays
+        ro = a["region_offsets"]
+        n_rows = (ro[1:] - ro[:-1])[a["list_regions"]]
+        entry = np.repeat(np.arange(n_rows.size), n_rows)
+        local = np.arange(entry.size) - np.repeat(np.cumsum(n_rows) - n_rows, n_rows)
+        return np.bincount(entry, weights=_tested(a["list_masks"][entry], local), minlength=n_rows.size).astype(np.int64)
+
+    def entry_violation(self, e: int, t: np.ndarray) -> float:
+        """Largest violation of the rows list entry ``e`` tests (its region's rows under its mask) at ``t``."""
+        return float(self._worst_violation(np.array([e]), t[None, :])[0])
 
     def pick(self, g: int, t: np.ndarray) -> int:
         """Region of list ``g`` at ``t``: the first holding it within the list tolerance, else the least violated."""
@@ -362,17 +391,20 @@ class ControllerTable:
         available and ``UQH_EMPC_NATIVE`` is not 0, else through :meth:`evaluate`; the two
         give the same results (``du0`` NaN and law -1 unless the status is OK).
         """
+        du0, status, law = self._one(_real_array(theta))
+        return du0, _STATUS[status], law
+
+    def _one(self, theta: np.ndarray) -> tuple[np.ndarray, int, int]:
+        """``(du0, status code, law)`` at one float64 parameter: the native call when it applies."""
         native = self.__dict__.get("_native", _UNSET)
         if native is _UNSET:
             native = self._native_evaluator()
-        theta = _real_array(theta)
         if native is not None and theta.shape == native.shape:
-            du0, status, law = native(theta)
-            return du0, _STATUS[status], law
+            return native(theta)
         ev = self.evaluate(theta)
         if ev.du0.shape[0] != 1:
             raise ValueError(f"theta must have shape ({self.n_theta},); got {theta.shape}")
-        return ev.du0[0], Status(int(ev.status[0])), int(ev.law[0])
+        return ev.du0[0], int(ev.status[0]), int(ev.law[0])
 
     def locate_regions(self, theta: np.ndarray, tol: float = 1e-8) -> np.ndarray:
         """Sequential search (the reference): first region holding each parameter, -1 if none."""
@@ -457,10 +489,14 @@ class TableSet:
         :meth:`ControllerTable.evaluate_one`), a batch too, in one call
         (:meth:`ControllerTable.evaluate_batch`); without it, the vectorised numpy walk.
         """
+        if type(theta) is np.ndarray and theta.dtype is _F8 and theta.ndim == 1 and type(mode) is int:
+            table = self._controllers.get((loop, mode))  # the single call's short way (ints only: True == 1)
+            if table is not None:
+                return table._one(theta)[0]
         theta = _real_array(theta)
         table = (self._controllers.get((loop, mode)) if type(mode) is int else None) or self.controller(loop, mode)
         if theta.ndim == 1:
-            return table.evaluate_one(theta)[0]
+            return table._one(theta)[0]
         return table.evaluate_batch(theta).du0
 
     def evaluate_batch(self, loop: str, mode: int, theta: Any) -> Evaluation:
@@ -603,7 +639,7 @@ def load_tables(path: str | Path) -> TableSet:
 
 
 EMBEDDED_ARRAYS = ("center", "inv_scale", "laws", "law_offsets", "tree_hp", "node_hp", "node_next", "list_offsets",
-                   "list_regions", "hyperplanes", "region_offsets", "region_rows", "region_law")  # fmt: skip
+                   "list_regions", "list_masks", "hyperplanes", "region_offsets", "region_rows", "region_law")  # fmt: skip
 """The arrays an embedded evaluator needs (``uqh-empc export-c`` writes these)."""
 
 
@@ -615,5 +651,5 @@ def embedded_bytes(table: ControllerTable, precision: str = "double") -> int:
     total = 0
     for name in EMBEDDED_ARRAYS:
         a = table.arrays[name]
-        total += a.size * (size if a.dtype.kind == "f" else 4)
+        total += a.size * (size if a.dtype.kind == "f" else 4)  # indices int32, masks uint32
     return int(total)
