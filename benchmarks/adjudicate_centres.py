@@ -37,11 +37,15 @@ def main() -> None:
     rows = {r["name"]: r for r in json.loads(args.json.read_text())["rows"]}
     if args.problem not in rows:
         raise SystemExit(f"--problem: {args.problem!r} is not in {args.json}")
-    flagged = rows[args.problem]["mpt"]["centre_check"]["wrong_indices"]
+    run = rows[args.problem]["mpt"]
+    flagged = run["centre_check"]["wrong_indices"]
     index = int(args.problem.split("-")[1])
     problem = mpt.formats.read_pop_mat(args.cdc_path)[index]
+    # the exploration order is deterministic: a run stopped by its time limit holds the first
+    # `regions` regions of the full solve, so a region limit reproduces it (and its indices)
+    settings = mpt.SolverSettings(max_regions=int(run["regions"])) if run["status"] != "SOLVED" else None
     t0 = time.perf_counter()
-    partition = mpt.solve_mpqp(problem)
+    partition = mpt.solve_mpqp(problem, settings)
     print(f"{args.problem}: {len(partition)} regions, {partition.status.name}, {time.perf_counter() - t0:.1f} s")
     daqp, clarabel = QPOracle(problem, "daqp"), QPOracle(problem, "clarabel")
     print("region  radius     table KKT  DAQP (solved, infeasible, |dz|)  Clarabel+refine (solved, |dz|)")

@@ -344,6 +344,23 @@ class NativeEvaluator:
             return du0.copy(), 0, law.value
         return np.full(self.n_u, np.nan), -r, -1
 
+    def first_move_fn(self):
+        """A function ``first_move(theta)``: ``du0`` at one float64 ``theta`` (NaN unless OK), None
+        if ``theta`` is not of shape (n_theta,). The single call with the fewest Python steps."""
+        fn, desc, shape, local, make = self._fn, self._desc_arg, self.shape, self._local, self._buffers
+        nan = np.full(self.n_u, np.nan)
+
+        def first_move(theta: np.ndarray) -> np.ndarray | None:
+            if theta.shape != shape:
+                return None
+            try:
+                du0, _, out = local.buffers
+            except AttributeError:
+                du0, _, out = make()
+            return du0.copy() if fn(desc, theta.tobytes(), out) == 0 else nan.copy()
+
+        return first_move
+
     def batch(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(du0, status, law)`` at every row of ``theta`` (float64, (P, n_theta)) in one C call.
 

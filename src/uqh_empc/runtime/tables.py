@@ -448,6 +448,7 @@ class TableSet:
         self.path = path
         self.manifest = manifest
         self._controllers = controllers
+        self._single: dict[tuple[str, int], Any] = {}  # (loop, mode) -> native first_move, or None
         self._config = config_from_dict(manifest["config"], source=str(path / fmt.MANIFEST))
         self.sha256 = manifest["checksum"]
 
@@ -489,10 +490,15 @@ class TableSet:
         :meth:`ControllerTable.evaluate_one`), a batch too, in one call
         (:meth:`ControllerTable.evaluate_batch`); without it, the vectorised numpy walk.
         """
-        if type(theta) is np.ndarray and theta.dtype is _F8 and theta.ndim == 1 and type(mode) is int:
-            table = self._controllers.get((loop, mode))  # the single call's short way (ints only: True == 1)
-            if table is not None:
-                return table._one(theta)[0]
+        if type(theta) is np.ndarray and theta.dtype is _F8 and type(mode) is int:  # ints only: True == 1
+            one = self._single.get((loop, mode), _UNSET)  # the single call's short way
+            if one is _UNSET and (loop, mode) in self._controllers:
+                native = self._controllers[(loop, mode)]._native_evaluator()
+                one = self._single[(loop, mode)] = None if native is None else native.first_move_fn()
+            if one is not None and one is not _UNSET:
+                du0 = one(theta)
+                if du0 is not None:
+                    return du0
         theta = _real_array(theta)
         table = (self._controllers.get((loop, mode)) if type(mode) is int else None) or self.controller(loop, mode)
         if theta.ndim == 1:
