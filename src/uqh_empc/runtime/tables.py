@@ -238,22 +238,24 @@ class ControllerTable:
 
     def _worst_violation(self, entries: np.ndarray, t: np.ndarray) -> np.ndarray:
         """Largest violation of the tested rows of list entry ``entries[i]``'s region at ``t[i]``
-        (``-inf`` without tested rows), shape (P,)."""
+        (``-inf`` without tested rows), shape (P,). Only the tested rows are evaluated."""
         a = self.arrays
         cand = a["list_regions"][entries].astype(np.int64)
         ro = a["region_offsets"]
         n_rows = ro[cand + 1] - ro[cand]
         pair = np.repeat(np.arange(cand.size), n_rows)
         local = np.arange(pair.size) - np.repeat(np.cumsum(n_rows) - n_rows, n_rows)
-        refs = a["region_rows"][ro[cand][pair] + local]
+        keep = _tested(a["list_masks"][entries][pair], local)
+        pair, row = pair[keep], (ro[cand][pair] + local)[keep]  # pairs stay in runs, ascending
+        refs = a["region_rows"][row]
         hp = a["hyperplanes"][np.abs(refs) - 1]
         s = _dot(hp[:, :-1], t[pair])
         v = np.where(refs > 0, s - hp[:, -1], hp[:, -1] - s)
-        v[~_tested(a["list_masks"][entries][pair], local)] = -np.inf
         worst = np.full(cand.size, -np.inf)
-        has = n_rows > 0  # pairs are contiguous runs of their rows
+        counts = np.bincount(pair, minlength=cand.size)
+        has = counts > 0
         if v.size:
-            worst[has] = np.maximum.reduceat(v, (np.cumsum(n_rows) - n_rows)[has])
+            worst[has] = np.maximum.reduceat(v, (np.cumsum(counts) - counts)[has])
         return worst
 
     def _pick_batch(self, lists: np.ndarray, t: np.ndarray) -> np.ndarray:
