@@ -881,6 +881,17 @@ def load_config(path: str | Path) -> Config:
         If the file cannot be read, is not valid TOML (the message gives the line), or
         holds a bad key or value (the message gives the dotted key).
     """
+    return config_from_dict(read_config_data(path), source=str(path))
+
+
+def read_config_data(path: str | Path) -> dict[str, Any]:
+    """The parsed TOML of a configuration file (its keys, not yet checked: :func:`config_from_dict`).
+
+    Raises
+    ------
+    ConfigError
+        If the file cannot be read, is not UTF-8, or is not valid TOML (the message gives the line).
+    """
     source = str(path)
     try:
         text = Path(path).read_bytes().decode("utf-8")
@@ -892,4 +903,4 @@ def load_config(path: str | Path) -> Config:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError("", f"TOML syntax error: {exc}", source) from None
-    return config_from_dict(data, source=source)
+    return data

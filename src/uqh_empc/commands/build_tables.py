@@ -6,7 +6,6 @@ import argparse
 import os
 import sys
 import time
-import tomllib
 from concurrent.futures import Executor
 from pathlib import Path
 
@@ -34,15 +33,15 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def _load_config(path: str | None):
-    from uqh_empc.config import ConfigError, load_config, seed_config
+    from uqh_empc.config import ConfigError, config_from_dict, read_config_data, seed_config
 
     if path is None:
         return seed_config()
     try:
-        config = load_config(path)
-        if not tomllib.loads(Path(path).read_text(encoding="utf-8")):  # read and parsed by load_config already
+        data = read_config_data(path)  # read and parsed once
+        if not data:
             raise UserError(f"--config {path}: the file sets no keys (empty); omit --config to build the seed configuration")
-        return config
+        return config_from_dict(data, source=str(path))
     except ConfigError as exc:
         raise UserError(str(exc)) from None
     except OSError as exc:
