@@ -140,6 +140,7 @@ def _declare(lib: ctypes.CDLL) -> None:
         "shim_clone_set_int": (i, [p, i, i, ctypes.c_int32]),
         "shim_clone_set_real": (i, [p, i, i, d]),
         "shim_clone_set_null": (i, [p, i]),
+        "shim_clone_set_masks": (None, [p, p]),
         "uqh_empc_evaluate": (i, [p, p, p, p, p]),
         "uqh_empc_region": (i, [p, p]),
         "uqh_empc_check": (i, [p]),

@@ -12,6 +12,8 @@ import subprocess
 import numpy as np
 import pytest
 
+from mpt.tree import walk as tree_walk
+
 from crt_support import FIELD, FIELDS, RUNTIME, SEED, SHIM_DIR, STRICT, data_sources, run, sample_box
 from uqh_empc.runtime import Status
 from uqh_empc.runtime import tableformat as fmt
@@ -185,6 +187,36 @@ def test_corrupted_descriptor_returns_bad_table(table_set, clibs):
     assert lib.uqh_empc_region(None, theta.ctypes.data) == BAD and lib.uqh_empc_region(desc, None) == BAD
     assert lib.uqh_empc_check(None) == int(Status.BAD_TABLE)
     assert lib.uqh_empc_worst_case_tests(None) == -1
+
+
+def test_list_masks_skip_only_rows_that_hold_on_the_cell(table_set, clibs):
+    """Without masks (NULL: every row tested) the C runtime finds the same region at random
+    parameters; with every mask 0 (no row tested) each list takes its first region, which the
+    masks must not do: they leave out only rows that hold on the whole cell."""
+    lib = clibs("double").lib
+    rng = np.random.default_rng(SEED + 5)
+    for loop, mode in table_set.controllers:
+        table = table_set.controller(loop, mode)
+        desc = lib.shim_controller(0 if loop == "attitude" else 1, mode)
+        theta = sample_box(table, rng, 2000)
+        t = [np.ascontiguousarray(th) for th in theta]
+        with_masks = [lib.shim_region(desc, x.ctypes.data, x.size) for x in t]
+        clone = lib.shim_clone_new(desc)
+        zeros = np.zeros(max(table.arrays["list_masks"].size, 1), dtype=np.uint32)
+        try:
+            lib.shim_clone_set_masks(clone, None)
+            d = lib.shim_clone_descriptor(clone)
+            assert lib.uqh_empc_check(d) == 0
+            assert [lib.shim_region(d, x.ctypes.data, x.size) for x in t] == with_masks, f"{loop}-{mode}"
+            lib.shim_clone_set_masks(clone, zeros.ctypes.data)
+            first = [lib.shim_region(d, x.ctypes.data, x.size) for x in t]
+        finally:
+            lib.shim_clone_free(clone)
+        a = table.arrays
+        leaf = tree_walk(a["tree_hp"], a["node_hp"], a["node_next"], int(a["tree_depth"][0]), table.unit(theta))
+        in_list = a["node_hp"][leaf] == fmt.LIST_LEAF
+        if in_list.any() and np.diff(a["list_offsets"]).max() > 1:
+            assert np.any(np.array(first)[in_list] != np.array(with_masks)[in_list]), f"{loop}-{mode}: masks unused"
 
 
 def _example_cmd(cc, export_dir, out, extra=()):

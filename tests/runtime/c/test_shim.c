@@ -279,6 +279,12 @@ int shim_clone_set_real(shim_clone *k, int field, int index, double value)
     return 0;
 }
 
+/* Point the descriptor's list masks at the caller's array (NULL: every row is tested). */
+void shim_clone_set_masks(shim_clone *k, const uint32_t *masks)
+{
+    k->d.list_masks = masks;
+}
+
 /* Make one array pointer of the descriptor NULL (the clone keeps its copy to free). */
 int shim_clone_set_null(shim_clone *k, int field)
 {

@@ -57,6 +57,7 @@ int32_t shim_get_int(const uqh_empc_controller *c, int field);
 int shim_clone_set_int(shim_clone *k, int field, int index, int32_t value);
 int shim_clone_set_real(shim_clone *k, int field, int index, double value);
 int shim_clone_set_null(shim_clone *k, int field);
+void shim_clone_set_masks(shim_clone *k, const uint32_t *masks);
 
 #ifdef __cplusplus
 }
