@@ -62,6 +62,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except UserError as exc:
         print(f"uqh-empc {args.command}: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
+    except BrokenPipeError:  # the reader of stdout left (`uqh-empc info | head`): stop quietly, as Unix tools do
+        _silence_stdout()
+        return EXIT_FAILED
     except OSError as exc:  # a full disk, a vanished directory, a permission: the file and the reason
         where = f" ({exc.filename})" if exc.filename else ""
         print(f"uqh-empc {args.command}: error: {exc.strerror or exc}{where}", file=sys.stderr)
@@ -69,6 +72,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"uqh-empc {args.command}: interrupted", file=sys.stderr)
         return 130
+
+
+def _silence_stdout() -> None:
+    """Point stdout at the null device, so that the interpreter's final flush cannot fail again."""
+    import os
+
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):  # no real file descriptor (a test's captured stream)
+        pass
 
 
 if __name__ == "__main__":  # pragma: no cover

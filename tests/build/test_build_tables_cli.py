@@ -208,3 +208,14 @@ def test_info_prints_the_table_and_refuses_a_missing_set(small_set, tmp_path):
     assert result.returncode == 0, result.stderr
     assert "attitude-1" in result.stdout and result.stdout.strip().splitlines()[-1].startswith("total")
     one_line_error(run("info", "--tables", str(tmp_path / "nowhere")), "nowhere")
+    assert "mean" in result.stdout.splitlines()[1]  # the sampled tests per query of each controller
+
+
+def test_info_stops_quietly_when_its_reader_leaves(small_set):
+    """``uqh-empc info | head -1``: a closed pipe ends the command without an error message."""
+    out, _ = small_set
+    proc = subprocess.Popen([*CLI, "info", "--tables", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    proc.stdout.close()  # the reader leaves before the first line
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=120) == 1
+    assert err == "", err
