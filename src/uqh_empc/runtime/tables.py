@@ -44,6 +44,18 @@ def _dot(rows: np.ndarray, t: np.ndarray) -> np.ndarray:
     return s
 
 
+def _dot_rows(columns: np.ndarray, rows: np.ndarray, t: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """``sum_i columns[i][rows[k]] * t[points[k], i]`` for every k, summed left to right as :func:`_dot`
+    (the same roundings), gathering one column at a time: ``columns`` is the (n + 1, H) transpose
+    of the hyperplane rows, ``t`` (P, n)."""
+    s = np.take(columns[0], rows) * np.take(t[:, 0], points)
+    term = np.empty_like(s)
+    for i in range(1, t.shape[1]):
+        np.multiply(np.take(columns[i], rows), np.take(t[:, i], points), out=term)
+        s += term
+    return s
+
+
 def _tested(masks: np.ndarray, local: np.ndarray) -> np.ndarray:
     """Whether row ``local`` of a region is tested under list mask ``masks`` (elementwise): ``local >= 64``
     or bit ``local`` set (docs/table-format.md)."""
@@ -116,6 +128,7 @@ class ControllerTable:
         refs = a["region_rows"]
         signed = a["hyperplanes"][np.abs(refs) - 1] * np.where(refs > 0, 1.0, -1.0)[:, None]
         object.__setattr__(self, "_signed_rows", signed)
+        object.__setattr__(self, "_hyperplane_columns", np.ascontiguousarray(a["hyperplanes"].T))
 
     # -- validation --------------------------------------------------------------
     def _fail(self, check: str) -> None:
@@ -248,9 +261,11 @@ class ControllerTable:
         keep = _tested(a["list_masks"][entries][pair], local)
         pair, row = pair[keep], (ro[cand][pair] + local)[keep]  # pairs stay in runs, ascending
         refs = a["region_rows"][row]
-        hp = a["hyperplanes"][np.abs(refs) - 1]
-        s = _dot(hp[:, :-1], t[pair])
-        v = np.where(refs > 0, s - hp[:, -1], hp[:, -1] - s)
+        h = np.abs(refs) - 1
+        columns = self._hyperplane_columns
+        s = _dot_rows(columns, h, t, pair)
+        b = np.take(columns[-1], h)
+        v = np.where(refs > 0, s - b, b - s)
         worst = np.full(cand.size, -np.inf)
         counts = np.bincount(pair, minlength=cand.size)
         has = counts > 0
