@@ -79,9 +79,8 @@ def order_for_queries(
     reduced : ReducedPartition
         The same regions, hyperplanes and laws; each region's rows permuted.
     tree : RegionTree
-        The same nodes; each list permuted. ``stats["query_order"]`` records the mean
-        number of half-space tests per sampled query before and after (tree splits plus
-        list rows, as the runtime counts them).
+        The same nodes; each list permuted; ``stats["query_order"]`` records the settings and
+        the samples used (:func:`sampled_tests` measures the tests per query on other samples).
     """
     if not isinstance(reduced, ReducedPartition):
         raise TypeError(f"reduced must be an mpt.ReducedPartition; got {type(reduced).__name__}")
@@ -95,7 +94,6 @@ def order_for_queries(
     rng = np.random.default_rng(settings.seed)
     t = rng.uniform(-1.0, 1.0, size=(settings.samples, reduced.n_theta))
     leaf = tree.leaf_of(t)
-    depth = tree.node_depths()[leaf]
     in_list = tree.node_hp[leaf] == LIST_LEAF
     rows = reduced.all_halfspaces()
     offsets = reduced.region_offsets.astype(np.int64)
@@ -116,20 +114,14 @@ def order_for_queries(
         h = held[members]
         position[members] = np.where(h >= 0, inverse[np.maximum(h, 0)], -1)
 
-    before = _list_rows(samples, lists, held, t, tree, tree.list_regions, rows, offsets, None, tol)
     pairs = _rejections(samples, lists, position, tree.list_offsets, new_lists)
     new_rows = reduced.region_rows.copy()
     perms = _row_orders(pairs, t, rows, offsets, tol)
     for r, perm in perms.items():
         new_rows[offsets[r] : offsets[r + 1]] = reduced.region_rows[offsets[r] : offsets[r + 1]][perm]
-    after = _list_rows(samples, lists, position, t, tree, new_lists, rows, offsets, perms, tol)
-
-    base = float(depth.sum())
     stats = dict(tree.stats)
     stats["query_order"] = {
         **settings.record(),
-        "tests_mean_before": (base + before) / t.shape[0],
-        "tests_mean_after": (base + after) / t.shape[0],
         "list_samples": int(samples.size),
         "reordered_regions": int(sum(1 for r, p in perms.items() if np.any(p != np.arange(p.size)))),
     }
@@ -199,18 +191,17 @@ def _row_orders(pairs, t, rows, offsets, tol) -> dict[int, np.ndarray]:
     return perms
 
 
-def _list_rows(samples, lists, position, t, tree, list_regions, rows, offsets, perms, tol) -> float:
+def _list_rows(samples, lists, position, t, tree, rows, offsets, tol) -> float:
     """Total list rows the sampled queries test: the tested rows up to the first violated one of every
     region left, every tested row of the region holding the query (pass 2 in a gap: every tested row
-    of the list once more). ``perms``: row permutations not yet applied (then ``tree`` has no masks)."""
+    of the list once more)."""
+    list_regions = tree.list_regions
     n_rows = np.diff(offsets)
     list_offsets = tree.list_offsets
     sample, region, entry = _rejections(samples, lists, position, list_offsets, list_regions)
     total = 0.0
     for r, members in _groups(region):
         V = _violations(t[sample[members]], r, rows, offsets, tol)
-        if perms is not None and r in perms:
-            V = V[:, perms[r]]
         M = tree.tested_masks(entry[members], V.shape[1])
         V &= M
         has = V.any(axis=1)
@@ -249,5 +240,5 @@ def sampled_tests(reduced: ReducedPartition, tree: RegionTree, samples: int = 10
     rows = reduced.all_halfspaces()
     offsets = reduced.region_offsets.astype(np.int64)
     held = _held(points, lists, t, tree, reduced, rows, 1e-9)
-    total = _list_rows(points, lists, held, t, tree, tree.list_regions, rows, offsets, None, 1e-9)
+    total = _list_rows(points, lists, held, t, tree, rows, offsets, 1e-9)
     return (float(depth.sum()) + total) / samples

@@ -512,10 +512,9 @@ class TableSet:
             if one is _UNSET and (loop, mode) in self._controllers:
                 native = self._controllers[(loop, mode)]._native_evaluator()
                 one = self._single[(loop, mode)] = None if native is None else native.first_move_fn()
-            if one is not None and one is not _UNSET:
-                du0 = one(theta)
-                if du0 is not None:
-                    return du0
+            du0 = one(theta) if callable(one) else None  # None: no native path, or another shape
+            if du0 is not None:
+                return du0
         theta = _real_array(theta)
         table = (self._controllers.get((loop, mode)) if type(mode) is int else None) or self.controller(loop, mode)
         if theta.ndim == 1:
