@@ -218,12 +218,8 @@ def _load() -> ctypes.CDLL:
     mirror = [getattr(_Controller, name).offset for name, _ in _Controller._fields_]
     if size != ctypes.sizeof(_Controller) or list(offsets) != [*mirror, MAX_THETA, MAX_OUTPUTS]:
         raise OSError(f"{target}: the C descriptor layout does not match the ctypes mirror")
-    # int uqh_empc_evaluate(const uqh_empc_controller *, const uqh_empc_real *theta, uqh_empc_real *du0,
-    #                       int32_t *law_per_output, int64_t *law_index): OK (0) or the negated status
-    fn = lib.uqh_empc_evaluate
-    fn.restype = ctypes.c_int
-    fn.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
-    # the single call without argument conversion (called with ctypes objects and bytes only): faster
+    # int uqh_empc_native_one(desc, theta, out): OK (0) or the negated status; called without argument
+    # conversion (with ctypes objects and bytes only): faster than declared argtypes
     lib.uqh_empc_native_one.restype = ctypes.c_int
     lib.uqh_empc_native_batch.restype = None
     lib.uqh_empc_native_batch.argtypes = [ctypes.c_void_p, ctypes.c_longlong, ctypes.c_void_p, ctypes.c_void_p,
