@@ -9,8 +9,9 @@ each controller's box, fixed seed), and every ratio of issue 5's goals is report
   path and the region checks of a list leaf);
 - Python single call (native path): <= 3 us and >= 3x faster than DAQP called from Python;
   >= 100x faster than the online OSQP ``first_move``;
-- batch: >= 2e6 first moves per second (``TableSet.first_move`` on a batch, one C call when the
-  native path is available, and the numpy walk that is its fallback, both measured).
+- batch: >= 2e6 first moves per second (``TableSet.first_move`` on a batch: the C runtime split
+  over the usable CPUs, and on one thread with ``UQH_EMPC_THREADS=1``; and the numpy walk that is
+  its fallback; all three measured).
 
 Usage::
 
@@ -26,6 +27,7 @@ is the median of its ``info["solve_time"]``.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import ctypes
 import json
 import os
@@ -53,6 +55,23 @@ GOALS = {
     "batch_per_s": 2e6,
     "python_vs_osqp": 100.0,
 }
+
+
+@contextlib.contextmanager
+def _threads_env(threads: str | None):
+    """``UQH_EMPC_THREADS`` set to ``threads`` for the block (None: left as it is)."""
+    if threads is None:
+        yield
+        return
+    old = os.environ.get("UQH_EMPC_THREADS")
+    os.environ["UQH_EMPC_THREADS"] = threads
+    try:
+        yield
+    finally:
+        if old is None:
+            del os.environ["UQH_EMPC_THREADS"]
+        else:
+            os.environ["UQH_EMPC_THREADS"] = old
 
 
 def _median_per_call(fn, items, repeats: int) -> float:
@@ -202,7 +221,7 @@ def run(args) -> dict:
     from uqh_empc.commands._common import quiet_stdout
     from uqh_empc.mpc import condense
     from uqh_empc.online import OnlineMPC
-    from uqh_empc.runtime import load_tables, native
+    from uqh_empc.runtime import batch_threads, load_tables, native
 
     table_set = load_tables(args.tables)
     cfg = table_set.config
@@ -235,14 +254,16 @@ def run(args) -> dict:
             table_set.first_move(loop, mode, items[0])  # compile / build the descriptor outside the timing
             r["py_native_us"] = 1e6 * _median_per_call(lambda th: table_set.first_move(loop, mode, th), items, args.repeats)
             r["py_numpy_us"] = 1e6 * _median_per_call(table.evaluate, items[: args.numpy_points], args.repeats)
-            # batches: TableSet.first_move (the C runtime in one call) and the numpy walk (its fallback)
-            for key, fn in (("batch_per_s", lambda: table_set.first_move(loop, mode, batch)),
-                            ("numpy_batch_per_s", lambda: table.evaluate(batch).du0)):  # fmt: skip
+            # batches: TableSet.first_move (the C runtime over the threads, then on one) and the numpy walk
+            for key, threads, fn in (("batch_per_s", None, lambda: table_set.first_move(loop, mode, batch)),
+                                     ("batch_1t_per_s", "1", lambda: table_set.first_move(loop, mode, batch)),
+                                     ("numpy_batch_per_s", None, lambda: table.evaluate(batch).du0)):  # fmt: skip
                 times = []
-                for _ in range(args.repeats if key == "batch_per_s" else max(1, args.repeats // 3)):
-                    t0 = time.perf_counter()
-                    du_batch = fn()
-                    times.append(time.perf_counter() - t0)
+                with _threads_env(threads):
+                    for _ in range(max(1, args.repeats // 3) if key == "numpy_batch_per_s" else args.repeats):
+                        t0 = time.perf_counter()
+                        du_batch = fn()
+                        times.append(time.perf_counter() - t0)
                 r[key] = args.batch / statistics.median(times)
                 assert np.all(np.isfinite(du_batch))
             # the online solvers on the same parameters
@@ -282,6 +303,7 @@ def run(args) -> dict:
                     "load_average": list(os.getloadavg()) if hasattr(os, "getloadavg") else None},  # fmt: skip
         "settings": vars(args) | {"tables": str(args.tables)},
         "native": {"available": native.available(), "reason": native.unavailable_reason()},
+        "batch_threads": batch_threads.batch_threads(),
         "controllers": rows,
         "mode_selection_ns": mode_ns,
         "controller_step": step,
@@ -309,6 +331,7 @@ def summarise(result: dict) -> dict:
             "osqp_over_py_native": med["osqp_us"] / med["py_native_us"],
             "osqp_over_py_numpy": med["osqp_us"] / med["py_numpy_us"],
             "batch_vs_goal_2e6": med["batch_per_s"] / GOALS["batch_per_s"],
+            "batch_1t_vs_goal_2e6": med["batch_1t_per_s"] / GOALS["batch_per_s"],
             "numpy_batch_vs_goal_2e6": med["numpy_batch_per_s"] / GOALS["batch_per_s"],
             "py_numpy_over_py_native": med["py_numpy_us"] / med["py_native_us"],
             "py_native_over_c": 1e3 * med["py_native_us"] / med["c_ns"],
@@ -325,14 +348,14 @@ def markdown(result: dict, summary: dict) -> str:
         f"{result['machine']['cpus']} CPUs, load average at the end {', '.join(f'{x:.1f}' for x in result['machine']['load_average'] or [])})",
         "",
         "| controller | C ns | C ns worst sampled (tests) | C ns bound (tests) | Python native us | Python numpy us | "
-        "batch M/s (C) | batch M/s (numpy) | OSQP us | DAQP Python us | DAQP internal us | bytes double | bytes float |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "batch M/s (C) | batch M/s (C, 1 thread) | batch M/s (numpy) | OSQP us | DAQP Python us | DAQP internal us | bytes double | bytes float |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in result["controllers"]:
         lines.append(
             f"| {r['controller']} | {r['c_ns']:.1f} | {r['c_ns_worst_sampled']:.1f} ({r['tests_worst_sampled']}) | "
             f"{r['c_ns_worst_bound']:.1f} ({r['tests_bound']}) | {r['py_native_us']:.2f} | {r['py_numpy_us']:.1f} | "
-            f"{r['batch_per_s'] / 1e6:.2f} | {r['numpy_batch_per_s'] / 1e6:.3f} | {r['osqp_us']:.0f} | {r['daqp_python_us']:.2f} | {r['daqp_internal_us']:.2f} | "
+            f"{r['batch_per_s'] / 1e6:.2f} | {r['batch_1t_per_s'] / 1e6:.2f} | {r['numpy_batch_per_s'] / 1e6:.3f} | {r['osqp_us']:.0f} | {r['daqp_python_us']:.2f} | {r['daqp_internal_us']:.2f} | "
             f"{r['bytes_double']} | {r['bytes_float']} |"
         )
     total_d = sum(r["bytes_double"] for r in result["controllers"])
@@ -357,7 +380,8 @@ def markdown(result: dict, summary: dict) -> str:
         ("C >= 7x faster than DAQP's internal solve", lambda s: f"{s['ratios']['daqp_internal_over_c']:.0f}x"),
         ("Python single call <= 3 us (native)", lambda s: f"{s['median']['py_native_us']:.2f} us ({s['ratios']['py_native_us_vs_goal_3us']:.2f} of the goal)"),
         ("Python single >= 3x faster than DAQP from Python", lambda s: f"{s['ratios']['daqp_python_over_py_native']:.1f}x (numpy path {s['ratios']['daqp_python_over_py_numpy']:.2f}x)"),
-        ("batch >= 2e6 first moves/s (one C call)", lambda s: f"{s['median']['batch_per_s'] / 1e6:.2f} M/s ({s['ratios']['batch_vs_goal_2e6']:.2f} of the goal)"),
+        (f"batch >= 2e6 first moves/s (C, {result['batch_threads']} threads)", lambda s: f"{s['median']['batch_per_s'] / 1e6:.2f} M/s ({s['ratios']['batch_vs_goal_2e6']:.2f} of the goal)"),
+        ("batch, C on one thread", lambda s: f"{s['median']['batch_1t_per_s'] / 1e6:.2f} M/s ({s['ratios']['batch_1t_vs_goal_2e6']:.2f} of the goal)"),
         ("batch, numpy walk (the fallback)", lambda s: f"{s['median']['numpy_batch_per_s'] / 1e6:.3f} M/s ({s['ratios']['numpy_batch_vs_goal_2e6']:.3f} of the goal)"),
         (">= 100x faster than online OSQP", lambda s: f"{s['ratios']['osqp_over_py_native']:.0f}x native, {s['ratios']['osqp_over_py_numpy']:.1f}x numpy path, {s['ratios']['osqp_over_c']:.0f}x C"),
         ("numpy single / native single", lambda s: f"{s['ratios']['py_numpy_over_py_native']:.0f}x"),

@@ -217,15 +217,31 @@ static int32_t uqh_empc_pick(const uqh_empc_controller *c, int32_t g, const uqh_
     return best;
 }
 
-/* The contract's point location of the normalised point t: the region, or UQH_EMPC_BAD. */
+/* Split h of the tree (valid index) at t: the row, and *s = a . t (the contract's sum). */
+static const uqh_empc_store *uqh_empc_split(const uqh_empc_controller *c, int32_t h, const uqh_empc_real *t,
+                                            uqh_empc_real *s)
+{
+    const uqh_empc_store *a = c->tree_hp + (size_t)h * (size_t)(c->n_theta + 1);
+    *s = uqh_empc_dot(a, t, c->n_theta);
+    return a;
+}
+
+/* The contract's point location of the normalised point t: the region, or UQH_EMPC_BAD.
+ *
+ * The tree is walked two levels per step: the dot products of node k and of both its children
+ * do not depend on each other, so they are formed together (the processor overlaps them instead
+ * of waiting for each decision before it loads the next split) and the two decisions are taken
+ * after. The decisions, sums and checks are exactly those of a walk one level at a time; only
+ * the product of the child not taken is wasted. */
 static int32_t uqh_empc_locate(const uqh_empc_controller *c, const uqh_empc_real *t)
 {
-    const int32_t n = c->n_theta;
     int32_t k = 0; /* node index, always in [0, n_nodes) */
     int32_t d, h, next;
 
-    for (d = 0; d < c->tree_depth; ++d) {
-        const uqh_empc_store *a;
+    for (d = 0; d < c->tree_depth;) {
+        const uqh_empc_store *a, *a_child[2] = {NULL, NULL};
+        uqh_empc_real s, s_child[2] = {0, 0};
+        int32_t i;
         h = c->node_hp[k];
         next = c->node_next[k];
         if (h < 0) {
@@ -235,8 +251,27 @@ static int32_t uqh_empc_locate(const uqh_empc_controller *c, const uqh_empc_real
         if (h >= c->n_tree_hp || next <= k || next >= c->n_nodes - 1) {
             return UQH_EMPC_BAD;
         }
-        a = c->tree_hp + (size_t)h * (size_t)(n + 1);
-        k = (uqh_empc_dot(a, t, n) <= (uqh_empc_real)a[n]) ? next : next + 1;
+        a = uqh_empc_split(c, h, t, &s);
+        if (d + 1 < c->tree_depth) { /* the children's splits, where they exist */
+            for (i = 0; i < 2; ++i) {
+                const int32_t hc = c->node_hp[next + i];
+                if (hc >= 0 && hc < c->n_tree_hp) {
+                    a_child[i] = uqh_empc_split(c, hc, t, &s_child[i]);
+                }
+            }
+        }
+        i = (s <= (uqh_empc_real)a[c->n_theta]) ? 0 : 1;
+        k = next + i;
+        ++d;
+        if (a_child[i] == NULL) {
+            continue; /* a leaf, an invalid split code or the depth: the next pass decides */
+        }
+        next = c->node_next[k];
+        if (next <= k || next >= c->n_nodes - 1) {
+            return UQH_EMPC_BAD;
+        }
+        k = (s_child[i] <= (uqh_empc_real)a_child[i][c->n_theta]) ? next : next + 1;
+        ++d;
     }
     h = c->node_hp[k];
     next = c->node_next[k];

@@ -158,6 +158,15 @@ def test_corrupted_descriptor_returns_bad_table(table_set, clibs):
                 "split index out of range": _set(lib, "NODE_HP", int(a["tree_hp"].shape[0])),
                 "invalid node code": _set(lib, "NODE_HP", -3),
             })  # fmt: skip
+            first = int(a["node_next"][0])  # the walk takes two levels per step: the children's checks
+            if int(a["tree_depth"][0]) >= 2 and np.all(a["node_hp"][first : first + 2] >= 0):
+                both = lambda name, value: lambda k: (_set(lib, name, value, first)(k), _set(lib, name, value, first + 1)(k))  # noqa: E731
+                cases.update({
+                    "a child's child before it": both("NODE_NEXT", first),
+                    "a child's child past the tree": both("NODE_NEXT", int(a["node_hp"].size) - 1),
+                    "a child's split out of range": both("NODE_HP", int(a["tree_hp"].shape[0])),
+                    "a child's invalid node code": both("NODE_HP", -3),
+                })  # fmt: skip
         for name, edit in cases.items():
             r, du0, laws, check = _clone_eval(lib, desc, theta, edit)
             assert r == BAD, f"{loop}-{mode} {name}: returned {r}"

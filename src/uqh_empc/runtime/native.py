@@ -9,6 +9,9 @@ else ``$XDG_CACHE_HOME/uqh-empc``, else ``~/.cache/uqh-empc``), keyed by the has
 sources, the flags and the compiler; the library is written to a temporary file and
 renamed into place, so concurrent first uses never load a half-written file. Descriptors
 point at the loaded float arrays (no copy) and at int32 copies of the int64 offsets.
+Single calls keep the GIL (a GIL round trip would cost more than the walk); batches go
+through a second, GIL-releasing handle and a large one is split over threads
+(:mod:`uqh_empc.runtime.batch_threads`, ``$UQH_EMPC_THREADS``).
 
 Without a compiler (or with ``UQH_EMPC_NATIVE=0``) nothing is compiled and the callers use
 the numpy evaluator, which gives the same results: the same region and law, and ``du0`` equal
@@ -32,6 +35,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from uqh_empc.runtime import batch_threads
 
 __all__ = [
     "descriptor_dims",
@@ -221,9 +226,13 @@ def _load() -> ctypes.CDLL:
     # int uqh_empc_native_one(desc, theta, out): OK (0) or the negated status; called without argument
     # conversion (with ctypes objects and bytes only): faster than declared argtypes
     lib.uqh_empc_native_one.restype = ctypes.c_int
-    lib.uqh_empc_native_batch.restype = None
-    lib.uqh_empc_native_batch.argtypes = [ctypes.c_void_p, ctypes.c_longlong, ctypes.c_void_p, ctypes.c_void_p,
-                                          ctypes.c_void_p, ctypes.c_void_p]  # fmt: skip
+    # the batch through a second handle of the same library, a CDLL: its calls release the GIL,
+    # so the shares of a large batch run at once (batch_threads); the dlopen is shared
+    batch = ctypes.CDLL(str(target)).uqh_empc_native_batch
+    batch.restype = None
+    batch.argtypes = [ctypes.c_void_p, ctypes.c_longlong, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p,
+                      ctypes.c_void_p]  # fmt: skip
+    _state["batch"] = batch
     return lib
 
 
@@ -311,7 +320,7 @@ class NativeEvaluator:
         self._desc = d
         self._desc_arg = ctypes.c_void_p(ctypes.addressof(d))
         self._fn = lib.uqh_empc_native_one
-        self._batch = lib.uqh_empc_native_batch
+        self._batch = _state["batch"]  # the GIL-releasing handle (set by _load with lib)
         self._local = threading.local()  # per-thread argument buffers: the call is reentrant
         self.n_theta, self.n_u = table.n_theta, table.n_u
         self.shape = (self.n_theta,)
@@ -357,8 +366,12 @@ class NativeEvaluator:
 
         return first_move
 
-    def batch(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(du0, status, law)`` at every row of ``theta`` (float64, (P, n_theta)) in one C call.
+    def batch(self, theta: np.ndarray, threads: int | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(du0, status, law)`` at every row of ``theta`` (float64, (P, n_theta)).
+
+        One C call per share: a large batch is split over ``threads`` threads (default
+        :func:`~uqh_empc.runtime.batch_threads.batch_threads`), each share writing its own
+        rows, so the results do not depend on the split.
 
         Returns ``du0`` (P, n_u) float64 (NaN unless OK), ``status`` (P,) int8, ``law`` (P,) int64
         (-1 unless OK), as :meth:`ControllerTable.evaluate` does.
@@ -368,8 +381,15 @@ class NativeEvaluator:
         du0 = np.empty((P, self.n_u))
         status = np.empty(P, dtype=np.int8)
         law = np.empty(P, dtype=np.int64)
-        if P:
-            self._batch(self._desc_arg, P, theta.ctypes.data, du0.ctypes.data, status.ctypes.data, law.ctypes.data)
+        addresses = (theta.ctypes.data, du0.ctypes.data, status.ctypes.data, law.ctypes.data)
+        row_bytes = (8 * self.n_theta, 8 * self.n_u, 1, 8)
+
+        def run(lo: int, hi: int) -> None:
+            if hi > lo:
+                th, du, st, lw = (base + lo * size for base, size in zip(addresses, row_bytes))
+                self._batch(self._desc_arg, hi - lo, th, du, st, lw)
+
+        batch_threads.run_split(run, P, threads)
         return du0, status, law
 
 

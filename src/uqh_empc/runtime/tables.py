@@ -376,9 +376,11 @@ class ControllerTable:
         return Evaluation(du0, status, law)
 
     def evaluate_batch(self, theta: Any) -> Evaluation:
-        """:meth:`evaluate`, through the C runtime in one call when it is available.
+        """:meth:`evaluate`, through the C runtime when it is available.
 
-        The C runtime gives the contract's results bit for bit (the same regions, laws and
+        One C call, or one per thread for a large batch (at least
+        :data:`~uqh_empc.runtime.batch_threads.MIN_SHARE` rows per thread, up to
+        ``$UQH_EMPC_THREADS`` threads, default the usable CPUs; the same results). The C runtime gives the contract's results bit for bit (the same regions, laws and
         ``du0`` as the scalar reference order); :meth:`evaluate`, the numpy walk, is the
         fallback without a compiler (or with ``UQH_EMPC_NATIVE=0``) and agrees to rounding.
         """
