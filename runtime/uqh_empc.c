@@ -124,60 +124,95 @@ static int32_t uqh_empc_lowest_bit(uint32_t m)
     return (int32_t)position[(uint32_t)(((uint64_t)low * UINT64_C(0x077CB531)) & UINT64_C(0xffffffff)) >> 27];
 }
 
-/* Row q of the region rows at t, in the contract's order: v = a . t - b (or b - a . t) updates
- * *worst (the first tested row sets it) and *held. Returns 0 for an invalid reference, 2 when
- * the scan may stop (stop and the row is violated), else 1. */
-static int uqh_empc_test_row(const uqh_empc_controller *c, int32_t q, const uqh_empc_real *t, int stop, int *first,
-                             uqh_empc_real *worst, int *held)
+/* v = a . t - b (or b - a . t) of region row q at t, in the contract's order. Returns 0 for
+ * an invalid reference (v not written), else 1. */
+static int uqh_empc_row_value(const uqh_empc_controller *c, int32_t q, const uqh_empc_real *t, uqh_empc_real *v)
 {
     const int32_t n = c->n_theta, ref = c->region_rows[q];
     const uqh_empc_store *a;
-    uqh_empc_real s, v;
+    uqh_empc_real s;
     if (ref == 0 || ref < -c->n_hyperplanes || ref > c->n_hyperplanes) {
         return 0; /* (so ref > INT32_MIN and -ref is defined) */
     }
     a = c->hyperplanes + (size_t)((ref > 0 ? ref : -ref) - 1) * (size_t)(n + 1);
     s = uqh_empc_dot(a, t, n);
-    v = ref > 0 ? s - (uqh_empc_real)a[n] : (uqh_empc_real)a[n] - s;
-    if (*first || v > *worst) {
-        *worst = v;
-        *first = 0;
+    *v = ref > 0 ? s - (uqh_empc_real)a[n] : (uqh_empc_real)a[n] - s;
+    return 1;
+}
+
+/* The rows of region r that mask selects (row i when i >= 32 or bit i is set), lowest first:
+ * uqh_empc_rows_start sets the scan up (0 for an invalid region), uqh_empc_rows_next gives
+ * the next row, or -1 after the last. */
+typedef struct {
+    uint32_t mask; /* the selected rows among the first 32, not yet given */
+    int32_t lo, q, hi; /* the region's rows [lo, hi); q the next row from lo + 32 on */
+} uqh_empc_rows;
+
+static int uqh_empc_rows_start(const uqh_empc_controller *c, int32_t r, uint32_t mask, uqh_empc_rows *it)
+{
+    if (r < 0 || r >= c->n_regions || !uqh_empc_span(c->region_offsets, r, c->len_region_rows, &it->lo, &it->hi)) {
+        return 0;
     }
-    if (!(v <= c->list_tol)) {
-        *held = 0;
-        return stop ? 2 : 1;
+    if (it->hi - it->lo < 32) {
+        mask &= ((uint32_t)1 << (it->hi - it->lo)) - 1u; /* bits beyond the region's rows select nothing */
+    }
+    it->mask = mask;
+    it->q = it->lo + 32;
+    return 1;
+}
+
+static int32_t uqh_empc_rows_next(uqh_empc_rows *it)
+{
+    if (it->mask != 0) {
+        const int32_t q = it->lo + uqh_empc_lowest_bit(it->mask);
+        it->mask &= it->mask - 1u;
+        return q;
+    }
+    return it->q < it->hi ? it->q++ : -1;
+}
+
+/* Whether region r (rows selected by mask) holds t, every row v <= list_tol: 1, 0 at the first
+ * violated row, -1 for an invalid region or row reference. Pass 1 of a list: stops early and
+ * keeps no values. */
+static int uqh_empc_holds(const uqh_empc_controller *c, int32_t r, uint32_t mask, const uqh_empc_real *t)
+{
+    uqh_empc_rows it;
+    uqh_empc_real v;
+    int32_t q;
+    if (!uqh_empc_rows_start(c, r, mask, &it)) {
+        return -1;
+    }
+    while ((q = uqh_empc_rows_next(&it)) >= 0) {
+        if (!uqh_empc_row_value(c, q, t, &v)) {
+            return -1;
+        }
+        if (!(v <= c->list_tol)) {
+            return 0;
+        }
     }
     return 1;
 }
 
-/* The rows of region r that mask selects (row i when i >= 32 or bit i is set) at t, lowest
- * first: *held is 1 when every one has v <= list_tol, *worst is the largest v (left as is
- * without a tested row). With stop, the scan ends at the first violated row. Returns 0 for
- * an invalid region or row reference. */
-static int uqh_empc_region_rows(const uqh_empc_controller *c, int32_t r, uint32_t mask, const uqh_empc_real *t,
-                                int stop, uqh_empc_real *worst, int *held)
+/* The largest v over the rows of region r that mask selects (pass 2 of a list; the first row
+ * sets it, *worst is left as is without a row). Returns 0 for an invalid region or row
+ * reference, else 1. */
+static int uqh_empc_worst_row(const uqh_empc_controller *c, int32_t r, uint32_t mask, const uqh_empc_real *t,
+                              uqh_empc_real *worst)
 {
-    int32_t lo, hi, q;
-    int first = 1, code;
-    *held = 1;
-    if (r < 0 || r >= c->n_regions || !uqh_empc_span(c->region_offsets, r, c->len_region_rows, &lo, &hi)) {
+    uqh_empc_rows it;
+    uqh_empc_real v;
+    int32_t q;
+    int first = 1;
+    if (!uqh_empc_rows_start(c, r, mask, &it)) {
         return 0;
     }
-    if (hi - lo < 32) {
-        mask &= ((uint32_t)1 << (hi - lo)) - 1u; /* bits beyond the region's rows select nothing */
-    }
-    while (mask != 0) { /* the selected rows among the first 32 */
-        q = lo + uqh_empc_lowest_bit(mask);
-        mask &= mask - 1u;
-        code = uqh_empc_test_row(c, q, t, stop, &first, worst, held);
-        if (code != 1) {
-            return code != 0;
+    while ((q = uqh_empc_rows_next(&it)) >= 0) {
+        if (!uqh_empc_row_value(c, q, t, &v)) {
+            return 0;
         }
-    }
-    for (q = lo + 32; q < hi; ++q) { /* every row from 32 on */
-        code = uqh_empc_test_row(c, q, t, stop, &first, worst, held);
-        if (code != 1) {
-            return code != 0;
+        if (first || v > *worst) {
+            *worst = v;
+            first = 0;
         }
     }
     return 1;
@@ -194,21 +229,18 @@ static int32_t uqh_empc_pick(const uqh_empc_controller *c, int32_t g, const uqh_
 {
     int32_t lo, hi, e, best = -1;
     uqh_empc_real worst = 0, least = 0;
-    int held;
     if (g < 0 || g >= c->n_lists || !uqh_empc_span(c->list_offsets, g, c->len_list_regions, &lo, &hi) || hi == lo) {
         return UQH_EMPC_BAD;
     }
     for (e = lo; e < hi; ++e) { /* pass 1 */
-        if (!uqh_empc_region_rows(c, c->list_regions[e], uqh_empc_entry_mask(c, e), t, 1, &worst, &held)) {
-            return UQH_EMPC_BAD;
-        }
-        if (held) {
-            return c->list_regions[e];
+        const int held = uqh_empc_holds(c, c->list_regions[e], uqh_empc_entry_mask(c, e), t);
+        if (held != 0) {
+            return held > 0 ? c->list_regions[e] : UQH_EMPC_BAD;
         }
     }
     /* pass 2: t is in none of them (a numerical gap); each has a row, else it would hold */
     for (e = lo; e < hi; ++e) {
-        (void)uqh_empc_region_rows(c, c->list_regions[e], uqh_empc_entry_mask(c, e), t, 0, &worst, &held); /* checked in pass 1 */
+        (void)uqh_empc_worst_row(c, c->list_regions[e], uqh_empc_entry_mask(c, e), t, &worst); /* checked in pass 1 */
         if (e == lo || worst < least) {
             least = worst;
             best = c->list_regions[e];
@@ -405,7 +437,6 @@ int uqh_empc_check(const uqh_empc_controller *c)
 {
     int32_t k, g, r, j, lo, hi, e;
     uqh_empc_real worst;
-    int held;
     if (!uqh_empc_descriptor_ok(c)) {
         return UQH_EMPC_STATUS_BAD_TABLE;
     }
@@ -434,7 +465,7 @@ int uqh_empc_check(const uqh_empc_controller *c)
     for (r = 0; r < c->n_regions; ++r) {
         /* the rows' references, at the centre t = 0 (the values do not matter) */
         static const uqh_empc_real zero[UQH_EMPC_MAX_THETA] = {0};
-        if (!uqh_empc_region_rows(c, r, ~(uint32_t)0, zero, 0, &worst, &held)) {
+        if (!uqh_empc_worst_row(c, r, ~(uint32_t)0, zero, &worst)) {
             return UQH_EMPC_STATUS_BAD_TABLE;
         }
         for (j = 0; j < c->n_u; ++j) {

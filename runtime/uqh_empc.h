@@ -39,7 +39,7 @@ extern "C" {
 #endif
 
 /* 4.1: the tree walk forms a node's and its children's dot products together, then takes the
- * two decisions (the same results as 4.0, one wait on the splits per two levels).
+ * two decisions, and pass 1 of a list keeps no row values (the same results as 4.0).
  * 4.0: list masks (schema 3): a list entry tests only the rows of its region that its mask
  * selects (the descriptor gains list_masks after list_regions).
  * 3.0: uqh_empc_evaluate returns the status and writes the (int64) law index to an
