@@ -220,7 +220,7 @@ def _controller_step(table_set, repeats: int) -> dict | None:
 def run(args) -> dict:
     from uqh_empc.commands._common import quiet_stdout
     from uqh_empc.mpc import condense
-    from uqh_empc.online import OnlineMPC
+    from uqh_empc.online import OnlineMPC, OsqpSettings
     from uqh_empc.runtime import batch_threads, load_tables, native
 
     table_set = load_tables(args.tables)
@@ -268,7 +268,7 @@ def run(args) -> dict:
                 assert np.all(np.isfinite(du_batch))
             # the online solvers on the same parameters
             qp, _ = condense(cfg, loop, mode)
-            online = OnlineMPC(cfg, loop, mode)
+            online = OnlineMPC(cfg, loop, mode, OsqpSettings(verify=False))  # OSQP as before O-8: no KKT check
             few = items[: args.osqp_points]
             with quiet_stdout():
                 online.first_move(few[0])

@@ -12,7 +12,7 @@ from enum import IntEnum
 
 import numpy as np
 
-from mpt.refine import refine
+from mpt.refine import kkt_score, refine
 from uqh_empc.config import Config
 from uqh_empc.mpc import condense
 
@@ -37,10 +37,19 @@ class OsqpSettings:
     polish_refine_iter : int
         Iterative-refinement steps of the polishing.
     refine : bool
-        When OSQP's polishing fails (at points where the active rows are linearly
-        dependent, which the condensed MPC QPs have in full-dimensional sets), refine the
-        ADMM solution by an active-set solve that tolerates dependent rows and accept it
-        only if it passes the KKT conditions (:mod:`mpt.refine`).
+        Refine a solved answer by an exact solve on its guessed active set that tolerates
+        dependent rows, and accept it only if it passes the KKT conditions
+        (:mod:`mpt.refine`): every solved answer with ``verify``, else only where OSQP's
+        polishing fails. Needed where polishing fails (points where the active rows are
+        linearly dependent, which the condensed MPC QPs have in full-dimensional sets) and
+        where it succeeds only to its regularisation (near facets of the ill-conditioned
+        altitude QPs a polished answer is up to 4e-7 of the input range off).
+    verify : bool
+        Check every answer by the KKT conditions (:func:`mpt.refine.satisfies_kkt`); where
+        it fails (near facets OSQP can polish onto a wrong active set, or stop at its
+        iteration limit), solve the same QP by a dual active-set method (DAQP, through
+        :class:`mpt.oracle.QPOracle`) and take its answer wherever it has one
+        (decision O-8).
     """
 
     eps_abs: float = 1e-9
@@ -50,6 +59,7 @@ class OsqpSettings:
     max_iter: int = 200_000
     polish_refine_iter: int = 10
     refine: bool = True
+    verify: bool = True
 
     def __post_init__(self) -> None:
         for name in ("eps_abs", "eps_rel"):
@@ -60,7 +70,7 @@ class OsqpSettings:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"OsqpSettings.{name} must be a positive integer; got {value!r}")
-        for name in ("polishing", "warm_starting", "refine"):
+        for name in ("polishing", "warm_starting", "refine", "verify"):
             if not isinstance(getattr(self, name), bool):
                 raise TypeError(f"OsqpSettings.{name} must be a bool")
 
@@ -118,12 +128,18 @@ class OnlineSolution:
     polished : bool
         Whether OSQP's polishing succeeded.
     refined : bool
-        Whether the KKT-verified active-set refinement replaced the ADMM solution
-        (only tried when polishing did not succeed).
+        Whether the KKT-verified active-set refinement replaced OSQP's answer.
     iterations : int
         ADMM iterations.
     objective : float
         ``1/2 z'Hz + (f + F theta)'z`` (constant terms of the MPC cost excluded).
+    verified : bool
+        Whether ``z`` passed the KKT check (``OsqpSettings.verify``).
+    exact : bool
+        Whether ``z`` comes from the dual active-set solve that replaces an OSQP answer
+        failing the check (``status`` is then SOLVED whatever OSQP reported; ``verified``
+        tells whether the exact answer passes the check itself: at nearly dependent active
+        rows neither may, and the active-set answer is the more accurate one).
     """
 
     z: np.ndarray
@@ -132,6 +148,8 @@ class OnlineSolution:
     refined: bool
     iterations: int
     objective: float = field(default=float("nan"))
+    verified: bool = False
+    exact: bool = False
 
 
 class OnlineSolveError(RuntimeError):
@@ -169,6 +187,7 @@ class OnlineMPC:
         prob = self.problem
         self._solver = osqp.OSQP()
         self._lower = np.full(prob.n_constraints, -np.inf)
+        self._exact = None  # the fallback's QPOracle, built on first use
         self._solver.setup(
             sp.triu(sp.csc_matrix(prob.H), format="csc"),
             np.array(prob.f + prob.F @ (0.5 * (prob.theta_lo + prob.theta_hi))),
@@ -217,11 +236,20 @@ class OnlineMPC:
         solved = status in (OnlineStatus.SOLVED, OnlineStatus.SOLVED_INACCURATE)
         z = np.array(result.x, dtype=np.float64) if solved else np.full(prob.n_z, np.nan)
         polished = bool(result.info.status_polish == 1)
-        refined = False
-        if status == OnlineStatus.SOLVED and not polished and self.settings.refine:
+        refined = verified = exact = False
+        # the refinement: of every solved answer under verify, else where polishing failed (O-1)
+        if status == OnlineStatus.SOLVED and self.settings.refine and (self.settings.verify or not polished):
             better = refine(prob.H, q, prob.G, b, z)
             if better is not None:
-                z, refined = better, True
+                z, refined, verified = better, True, True
+        if self.settings.verify and not verified:
+            score = kkt_score(prob.H, q, prob.G, b, z) if status == OnlineStatus.SOLVED else float("inf")
+            verified = score <= 1.0
+            if not verified:  # the dual active-set answer, wherever it has one
+                answer = self._exact_solver().solve(theta)
+                if answer.solved:
+                    z, status, exact, solved = np.array(answer.z, dtype=np.float64), OnlineStatus.SOLVED, True, True
+                    verified = kkt_score(prob.H, q, prob.G, b, z) <= 1.0
         z.setflags(write=False)
         return OnlineSolution(
             z=z,
@@ -230,7 +258,17 @@ class OnlineMPC:
             refined=refined,
             iterations=int(result.info.iter),
             objective=prob.objective(z, theta) if solved else float("nan"),
+            verified=verified,
+            exact=exact,
         )
+
+    def _exact_solver(self):
+        """The dual active-set solver of the fallback (built on first use)."""
+        if self._exact is None:
+            from mpt.oracle import QPOracle
+
+            self._exact = QPOracle(self.problem, "daqp")
+        return self._exact
 
     def first_move(self, theta) -> np.ndarray:
         """The first input move ``du0`` ``(n_u,)`` at ``theta``; apply ``u = u_prev + du0``.

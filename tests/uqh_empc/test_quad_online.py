@@ -13,6 +13,10 @@ from uqh_empc.online import OnlineMPC, OnlineStatus, OsqpSettings
 ALL_MODES = [("attitude", j) for j in range(1, 10)] + [("altitude", j) for j in (1, 2)]
 EXACT_TOL = 1e-10  # relative to the input range: OSQP (+ refinement) vs the active-set solver DAQP
 REDUNDANT_TOL = 1e-9  # D-18 acceptance
+# near facets the active rows are nearly dependent (singular values down to 1e-7 of the largest on
+# the altitude QPs): two exact methods differ there by up to ~1.2e-10 of the input range (measured),
+# plain OSQP by up to 5e-3; 1e-9 is still 100x tighter than the tables' 1e-7
+NEAR_FACET_TOL = 1e-9
 N_SAMPLES = 200
 
 
@@ -74,14 +78,14 @@ def test_online_is_exact(seed, loop, j, rng):
 def test_refinement_is_needed_and_verified(seed, rng):
     # at degenerate points (dependent active rows) OSQP's polishing fails; the refinement fixes them
     online = OnlineMPC(seed, "attitude", 8)
-    plain = OnlineMPC(seed, "attitude", 8, OsqpSettings(refine=False))
+    plain = OnlineMPC(seed, "attitude", 8, OsqpSettings(refine=False, verify=False))
     problem = online.problem
     refined = 0
     for theta in rng.uniform(problem.theta_lo, problem.theta_hi, size=(N_SAMPLES, problem.n_theta)):
         solution = online.solve(theta)
         other = plain.solve(theta)
-        assert not (solution.polished and solution.refined)
-        refined += solution.refined
+        assert solution.verified and not other.verified
+        refined += solution.refined and not solution.polished
         assert solution.objective <= other.objective + 1e-9 * max(1.0, abs(other.objective))
         assert np.min(problem.constraint_slack(solution.z, theta)) >= -1e-9
     assert refined > 0
@@ -97,3 +101,69 @@ def test_angle_bounds_are_redundant(seed, j, rng):
     assert full.problem.n_constraints == base.problem.n_constraints + 20
     for theta in rng.uniform(base.problem.theta_lo, base.problem.theta_hi, size=(N_SAMPLES, 12)):
         assert np.max(np.abs(full.solve(theta).z - base.solve(theta).z)) <= REDUNDANT_TOL
+
+
+def _near_facet_points(problem, rng, count: int, offset: float = 1e-6) -> np.ndarray:
+    """Parameters ``offset`` (unit box) on either side of facets of the explicit solution, at the
+    feet of the Chebyshev centres of random regions on their random facets."""
+    import mpt
+
+    partition = mpt.solve_mpqp(problem)
+    norm = partition.normalization
+    points = []
+    for _ in range(count):
+        region = partition.region(int(rng.integers(len(partition))))
+        row = int(rng.integers(region.A.shape[0]))
+        centre = norm.to_unit(region.centre)
+        # the facet in unit coordinates: A theta <= b with theta = from_unit(t) is affine in t
+        zero, basis = norm.from_unit(np.zeros(problem.n_theta)), np.eye(problem.n_theta)
+        a_t = np.array([region.A[row] @ (norm.from_unit(e) - zero) for e in basis])
+        b_t = region.b[row] - region.A[row] @ zero
+        unit = a_t / np.linalg.norm(a_t)
+        foot = centre - (a_t @ centre - b_t) / (a_t @ a_t) * a_t
+        for side in (-offset, offset):
+            points.append(norm.from_unit(np.clip(foot + side * unit, -1.0, 1.0)))
+    return np.array(points)
+
+
+@pytest.mark.parametrize("j", [1, 2])
+def test_verified_reference_is_exact_near_facets(seed, j, rng):
+    # O-8: near facets of the altitude QPs OSQP polishes onto wrong active sets, stops at its
+    # iteration limit, or polishes only to its regularisation; every answer is checked by the KKT
+    # conditions and the dual active-set solve replaces the ones that fail
+    pytest.importorskip("daqp")
+    from mpt.oracle import QPOracle  # DAQP on unit-norm rows (on the raw rows it fails here too)
+    from mpt.refine import satisfies_kkt
+
+    online = OnlineMPC(seed, "altitude", j)
+    plain = OnlineMPC(seed, "altitude", j, OsqpSettings(verify=False))
+    problem, layout = online.problem, online.layout
+    oracle = QPOracle(problem, "daqp")
+    errors, plain_errors, exact, plain_unsolved = [], [], 0, 0
+    for theta in _near_facet_points(problem, rng, 150):
+        q, b = problem.f + problem.F @ theta, problem.w + problem.S @ theta
+        answer = oracle.solve(theta)
+        assert answer.solved
+        x = answer.z
+        solution = online.solve(theta)
+        assert solution.status is OnlineStatus.SOLVED
+        # verified, or the active-set answer (at nearly dependent active rows no answer passes)
+        assert solution.verified == satisfies_kkt(problem.H, q, problem.G, b, solution.z)
+        assert solution.verified or solution.exact
+        exact += solution.exact
+        errors.append(np.max(np.abs(solution.z[layout.du0_slice] - x[layout.du0_slice]) / layout.input_range))
+        other = plain.solve(theta)
+        if other.status is OnlineStatus.SOLVED:
+            plain_errors.append(np.max(np.abs(other.z[layout.du0_slice] - x[layout.du0_slice]) / layout.input_range))
+        else:
+            plain_unsolved += 1
+    assert max(errors) <= NEAR_FACET_TOL
+    # the check is needed: there plain OSQP stops unsolved (first_move raises) or is off by more
+    # than the tables' own tolerance (1e-7)
+    assert exact > 0 and plain_unsolved > 0
+    assert j != 1 or max(plain_errors) > 1e-7  # mode 1: also wrong answers reported SOLVED
+
+
+def test_verify_setting_validated():
+    with pytest.raises(TypeError, match="verify"):
+        OsqpSettings(verify=1)
