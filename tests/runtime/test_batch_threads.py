@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import ctypes
+import os
 import threading
 
 import numpy as np
@@ -92,3 +93,27 @@ def test_default_is_the_usable_cpus(monkeypatch):
     assert batch_threads.batch_threads() >= 1
     monkeypatch.setenv(batch_threads.ENV_THREADS, " 3 ")
     assert batch_threads.batch_threads() == 3
+
+
+@pytest.mark.skipif(not hasattr(os, "fork"), reason="needs os.fork")
+def test_split_batch_in_a_forked_child():
+    """A child forked after the pool exists gets its own pool instead of waiting for dead threads."""
+    seen = []
+    batch_threads.run_split(lambda lo, hi: seen.append(hi - lo), 4 * batch_threads.MIN_SHARE, threads=2)
+    assert sorted(seen) == [2 * batch_threads.MIN_SHARE] * 2
+    pid = os.fork()
+    if pid == 0:  # the child: exit 0 only when the split batch completes
+        done = []
+        try:
+            batch_threads.run_split(lambda lo, hi: done.append(hi - lo), 4 * batch_threads.MIN_SHARE, threads=2)
+        finally:
+            os._exit(0 if sum(done) == 4 * batch_threads.MIN_SHARE else 1)
+    for _ in range(200):  # up to 20 s: a hung child fails the test instead of hanging it
+        finished, status = os.waitpid(pid, os.WNOHANG)
+        if finished:
+            assert os.waitstatus_to_exitcode(status) == 0
+            return
+        threading.Event().wait(0.1)
+    os.kill(pid, 9)
+    os.waitpid(pid, 0)
+    pytest.fail("the split batch in the forked child did not finish")

@@ -29,6 +29,7 @@ MIN_SHARE = 8192
 
 _lock = threading.Lock()
 _pools: dict[int, ThreadPoolExecutor] = {}
+_state = {"fork_hook": False}  # the at-fork hook is registered with the first pool, once
 
 
 def batch_threads() -> int:
@@ -54,10 +55,20 @@ def batch_threads() -> int:
         return os.cpu_count() or 1
 
 
+def _forget_pools() -> None:
+    """In a forked child: the parent's pool threads do not exist there, so start afresh."""
+    global _lock
+    _lock = threading.Lock()
+    _pools.clear()
+
+
 def _pool(n: int) -> ThreadPoolExecutor:
     with _lock:
         pool = _pools.get(n)
         if pool is None:
+            if not _pools and hasattr(os, "register_at_fork") and not _state["fork_hook"]:
+                os.register_at_fork(after_in_child=_forget_pools)
+                _state["fork_hook"] = True
             pool = _pools[n] = ThreadPoolExecutor(max_workers=n, thread_name_prefix="uqh-empc-batch")
         return pool
 
