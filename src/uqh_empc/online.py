@@ -2,7 +2,9 @@
 
 Every explicit table is checked against this solver (section 5.9: eps_abs = eps_rel = 1e-9,
 polishing on). The QP is built by :func:`~uqh_empc.mpc.condense` only, so the table and the
-reference can never solve different problems.
+reference can never solve different problems. OSQP's answer is refined on its active set and
+checked by the KKT conditions; where the check fails a dual active-set solve answers instead
+(decisions O-1 and O-8 in ``docs/decisions.md``).
 """
 
 from __future__ import annotations
@@ -45,7 +47,7 @@ class OsqpSettings:
         where it succeeds only to its regularisation (near facets of the ill-conditioned
         altitude QPs a polished answer is up to 4e-7 of the input range off).
     verify : bool
-        Check every answer by the KKT conditions (:func:`mpt.refine.satisfies_kkt`); where
+        Check every answer by the KKT conditions (:func:`mpt.refine.kkt_score`); where
         it fails (near facets OSQP can polish onto a wrong active set, or stop at its
         iteration limit), solve the same QP by a dual active-set method (DAQP, through
         :class:`mpt.oracle.QPOracle`) and take its answer wherever it has one
@@ -134,7 +136,8 @@ class OnlineSolution:
     objective : float
         ``1/2 z'Hz + (f + F theta)'z`` (constant terms of the MPC cost excluded).
     verified : bool
-        Whether ``z`` passed the KKT check (``OsqpSettings.verify``).
+        Whether ``z`` passed a KKT check: the refinement's, or the check of
+        ``OsqpSettings.verify`` (without it, a polished answer is not checked).
     exact : bool
         Whether ``z`` comes from the dual active-set solve that replaces an OSQP answer
         failing the check (``status`` is then SOLVED whatever OSQP reported; ``verified``
@@ -243,8 +246,7 @@ class OnlineMPC:
             if better is not None:
                 z, refined, verified = better, True, True
         if self.settings.verify and not verified:
-            score = kkt_score(prob.H, q, prob.G, b, z) if status == OnlineStatus.SOLVED else float("inf")
-            verified = score <= 1.0
+            verified = status == OnlineStatus.SOLVED and kkt_score(prob.H, q, prob.G, b, z) <= 1.0
             if not verified:  # the dual active-set answer, wherever it has one
                 answer = self._exact_solver().solve(theta)
                 if answer.solved:
