@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["RefineTolerances", "kkt_score", "refine", "satisfies_kkt"]
+__all__ = ["RefineTolerances", "refine", "satisfies_kkt"]
 
 
 @dataclass(frozen=True)
@@ -66,26 +66,19 @@ def _equality_qp(H: np.ndarray, q: np.ndarray, A: np.ndarray, b: np.ndarray, ran
     return z_p + N @ y
 
 
-def _kkt_score(H, q, G, b, z, active, tol: RefineTolerances) -> float:
-    """The KKT residuals of ``z`` with the rows ``active`` tight, each over its tolerance: the
-    scaled primal violation (and the active rows' scaled residual) over ``tol.primal``, the
-    non-negative least-squares stationarity residual over ``tol.stationarity`` times the
-    gradient's scale. At most 1: the conditions hold."""
+def _kkt_ok(H, q, G, b, z, active, tol: RefineTolerances) -> bool:
     from scipy.optimize import nnls
 
-    residual = (G @ z - b) / (1.0 + np.abs(b))
-    primal = max(float(np.max(residual, initial=0.0)), float(np.max(np.abs(residual[active]), initial=0.0)))
+    scale = 1.0 + np.abs(b)
+    residual = (G @ z - b) / scale
+    if np.any(residual > tol.primal) or np.any(np.abs(residual[active]) > tol.primal):
+        return False
     gradient = H @ z + q
     norm = max(1.0, float(np.linalg.norm(q)), float(np.linalg.norm(H @ z)))
-    if np.any(active):
-        _, stationarity = nnls(G[active].T, -gradient)
-    else:
-        stationarity = float(np.linalg.norm(gradient))
-    return max(primal / tol.primal, stationarity / (tol.stationarity * norm))
-
-
-def _kkt_ok(H, q, G, b, z, active, tol: RefineTolerances) -> bool:
-    return _kkt_score(H, q, G, b, z, active, tol) <= 1.0
+    if not np.any(active):
+        return float(np.linalg.norm(gradient)) <= tol.stationarity * norm
+    _, rnorm = nnls(G[active].T, -gradient)
+    return rnorm <= tol.stationarity * norm
 
 
 def refine(H, q, G, b, z0, tolerances: RefineTolerances | None = None) -> np.ndarray | None:
@@ -128,14 +121,13 @@ def _candidate_sets(G, b, z, tol: RefineTolerances):
             yield active
 
 
-def kkt_score(H, q, G, b, z, tolerances: RefineTolerances | None = None) -> float:
-    """How far ``z`` is from satisfying the KKT conditions of ``min 1/2 z'Hz + q'z s.t. G z <= b``.
+def satisfies_kkt(H, q, G, b, z, tolerances: RefineTolerances | None = None) -> bool:
+    """Whether ``z`` solves ``min 1/2 z'Hz + q'z s.t. G z <= b``, by the KKT conditions.
 
-    The smallest, over the active-set guesses of :func:`refine`, of the largest KKT residual
-    over its tolerance (:class:`RefineTolerances`): primal feasibility with the guessed rows
-    tight, and stationarity with a non-negative multiplier vector on them. At most 1 means
-    the conditions hold, which for a strictly convex QP certifies ``z`` optimal whichever
-    solver produced it; between two answers the smaller score is the better one.
+    ``z`` passes when, for one of the active-set guesses of :func:`refine`, it is primal
+    feasible with the guessed rows tight and a non-negative multiplier vector on them makes
+    the stationarity residual small (the tolerances of :class:`RefineTolerances`). For a
+    strictly convex QP this certifies ``z`` optimal whichever solver produced it.
 
     Parameters
     ----------
@@ -148,16 +140,11 @@ def kkt_score(H, q, G, b, z, tolerances: RefineTolerances | None = None) -> floa
 
     Returns
     -------
-    float
-        ``inf`` for a non-finite ``z``.
+    bool
+        False for a non-finite ``z``.
     """
     tol = RefineTolerances() if tolerances is None else tolerances
     z = np.asarray(z, dtype=float)
     if not np.all(np.isfinite(z)):
-        return float("inf")
-    return min(_kkt_score(H, q, G, b, z, active, tol) for active in _candidate_sets(G, b, z, tol))
-
-
-def satisfies_kkt(H, q, G, b, z, tolerances: RefineTolerances | None = None) -> bool:
-    """Whether :func:`kkt_score` of ``z`` is at most 1 (the KKT conditions hold)."""
-    return kkt_score(H, q, G, b, z, tolerances) <= 1.0
+        return False
+    return any(_kkt_ok(H, q, G, b, z, active, tol) for active in _candidate_sets(G, b, z, tol))

@@ -14,7 +14,7 @@ from enum import IntEnum
 
 import numpy as np
 
-from mpt.refine import kkt_score, refine
+from mpt.refine import refine, satisfies_kkt
 from uqh_empc.config import Config
 from uqh_empc.mpc import condense
 
@@ -47,7 +47,7 @@ class OsqpSettings:
         where it succeeds only to its regularisation (near facets of the ill-conditioned
         altitude QPs a polished answer is up to 4e-7 of the input range off).
     verify : bool
-        Check every answer by the KKT conditions (:func:`mpt.refine.kkt_score`); where
+        Check every answer by the KKT conditions (:func:`mpt.refine.satisfies_kkt`); where
         it fails (near facets OSQP can polish onto a wrong active set, or stop at its
         iteration limit), solve the same QP by a dual active-set method (DAQP, through
         :class:`mpt.oracle.QPOracle`) and take its answer wherever it has one
@@ -246,12 +246,12 @@ class OnlineMPC:
             if better is not None:
                 z, refined, verified = better, True, True
         if self.settings.verify and not verified:
-            verified = status == OnlineStatus.SOLVED and kkt_score(prob.H, q, prob.G, b, z) <= 1.0
+            verified = status == OnlineStatus.SOLVED and satisfies_kkt(prob.H, q, prob.G, b, z)
             if not verified:  # the dual active-set answer, wherever it has one
                 answer = self._exact_solver().solve(theta)
                 if answer.solved:
                     z, status, exact, solved = np.array(answer.z, dtype=np.float64), OnlineStatus.SOLVED, True, True
-                    verified = kkt_score(prob.H, q, prob.G, b, z) <= 1.0
+                    verified = satisfies_kkt(prob.H, q, prob.G, b, z)
         z.setflags(write=False)
         return OnlineSolution(
             z=z,
