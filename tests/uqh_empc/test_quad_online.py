@@ -109,20 +109,16 @@ def _near_facet_points(problem, rng, count: int, offset: float = 1e-6) -> np.nda
     import mpt
 
     partition = mpt.solve_mpqp(problem)
-    norm = partition.normalization
+    assert partition.normalization.n_free == problem.n_theta  # every parameter of the box is free
     points = []
     for _ in range(count):
-        region = partition.region(int(rng.integers(len(partition))))
-        row = int(rng.integers(region.A.shape[0]))
-        centre = norm.to_unit(region.centre)
-        # the facet in unit coordinates: A theta <= b with theta = from_unit(t) is affine in t
-        zero, basis = norm.from_unit(np.zeros(problem.n_theta)), np.eye(problem.n_theta)
-        a_t = np.array([region.A[row] @ (norm.from_unit(e) - zero) for e in basis])
-        b_t = region.b[row] - region.A[row] @ zero
-        unit = a_t / np.linalg.norm(a_t)
-        foot = centre - (a_t @ centre - b_t) / (a_t @ a_t) * a_t
+        r = int(rng.integers(len(partition)))
+        row = int(rng.integers(partition.row_offsets[r], partition.row_offsets[r + 1]))
+        a, b = partition.A_unit[row], partition.b_unit[row]  # unit-norm rows in the unit box
+        centre = partition.centres_unit[r]
+        foot = centre - (a @ centre - b) / (a @ a) * a
         for side in (-offset, offset):
-            points.append(norm.from_unit(np.clip(foot + side * unit, -1.0, 1.0)))
+            points.append(partition.normalization.from_unit(np.clip(foot + side * a / np.linalg.norm(a), -1.0, 1.0)))
     return np.array(points)
 
 
