@@ -95,12 +95,38 @@ static int uqh_empc_descriptor_ok(const uqh_empc_controller *c)
     return uqh_empc_finite(c->box_tol) && c->box_tol >= (uqh_empc_real)0 && uqh_empc_finite(c->list_tol);
 }
 
-/* sum_{i<n} a[i] * t[i], left to right */
+/* sum_{i<n} a[i] * t[i], left to right.
+ *
+ * The first 16 terms are written out, each behind a test of n: a test takes the same way at
+ * every call for one controller and is predicted, whereas the exit of a counted loop over a
+ * dozen terms was mispredicted often enough to cost about 10 % of a first move (paired
+ * measurement, benchmarks/BENCHMARKS.md). The sums and their order are the same. */
 static uqh_empc_real uqh_empc_dot(const uqh_empc_store *a, const uqh_empc_real *t, int32_t n)
 {
     uqh_empc_real s = (uqh_empc_real)a[0] * t[0];
     int32_t i;
-    for (i = 1; i < n; ++i) {
+#define UQH_EMPC_TERM(k)                                                                                         \
+    if (n <= (k)) {                                                                                              \
+        return s;                                                                                                \
+    }                                                                                                            \
+    s += (uqh_empc_real)a[k] * t[k];
+    UQH_EMPC_TERM(1)
+    UQH_EMPC_TERM(2)
+    UQH_EMPC_TERM(3)
+    UQH_EMPC_TERM(4)
+    UQH_EMPC_TERM(5)
+    UQH_EMPC_TERM(6)
+    UQH_EMPC_TERM(7)
+    UQH_EMPC_TERM(8)
+    UQH_EMPC_TERM(9)
+    UQH_EMPC_TERM(10)
+    UQH_EMPC_TERM(11)
+    UQH_EMPC_TERM(12)
+    UQH_EMPC_TERM(13)
+    UQH_EMPC_TERM(14)
+    UQH_EMPC_TERM(15)
+#undef UQH_EMPC_TERM
+    for (i = 16; i < n; ++i) {
         s += (uqh_empc_real)a[i] * t[i];
     }
     return s;

@@ -38,14 +38,16 @@
 extern "C" {
 #endif
 
-/* 4.1: the tree walk forms a node's and its children's dot products together, then takes the
+/* 4.2: the dot products' first 16 terms are written out instead of a counted loop (the same
+ * sums in the same order: the same results as 4.1).
+ * 4.1: the tree walk forms a node's and its children's dot products together, then takes the
  * two decisions, and pass 1 of a list keeps no row values (the same results as 4.0).
  * 4.0: list masks (schema 3): a list entry tests only the rows of its region that its mask
  * selects (the descriptor gains list_masks after list_regions).
  * 3.0: uqh_empc_evaluate returns the status and writes the (int64) law index to an
  * out-parameter (2.x returned the law index as an int, limited to 2^31 - 1). */
 #define UQH_EMPC_VERSION_MAJOR 4
-#define UQH_EMPC_VERSION_MINOR 1
+#define UQH_EMPC_VERSION_MINOR 2
 /** Table-format schema the evaluator implements (docs/table-format.md). */
 #define UQH_EMPC_SCHEMA 3
 
