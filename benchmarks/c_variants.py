@@ -1,0 +1,183 @@
+"""Paired timing of C runtime variants: which version of ``uqh_empc.c`` is faster, on this machine.
+
+The speed of the development machine drifts by up to 2x within minutes (BENCHMARKS.md), far
+more than most changes to the evaluator gain or lose, so timing one build after another says
+little. This script builds every variant into its own shared library (with the seed tables
+exported once), loads them all into one process and times them in alternation: in every round
+each variant runs the same C loop over the same parameters once, and the ratio of each variant
+to the first is taken *within* the round. The median of those ratios is the figure to quote.
+
+Usage::
+
+    python benchmarks/c_variants.py VARIANT VARIANT [VARIANT ...]
+        [--tables tables/seed] [--controllers attitude-1,attitude-6] [--rounds 24]
+        [--points 2000] [--reps 20] [--seed 0] [--json FILE]
+
+A variant is a path to a ``uqh_empc.c`` (the header of ``runtime/`` is used), or ``REV:``, a git
+revision whose ``runtime/uqh_empc.c`` and ``runtime/uqh_empc.h`` are taken (``HEAD:``,
+``bf1b91c:``); the first variant is the reference of the ratios. The libraries are compiled with
+the flags of ``benchmarks/runtime.py`` (``-std=c99 -O2 -ffp-contract=off``) and time
+``bench_loop`` of ``benchmarks/runtime_bench.c``: the mean nanoseconds of one
+``uqh_empc_evaluate`` over uniform samples of each controller's box.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ctypes
+import hashlib
+import json
+import os
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+RUNTIME = ROOT / "runtime"
+BENCH_C = Path(__file__).resolve().parent / "runtime_bench.c"
+C_FLAGS = ["-std=c99", "-O2", "-ffp-contract=off", "-fPIC"]
+
+
+def _variant_sources(spec: str) -> tuple[str, str]:
+    """(C source text, header text) of a variant: a file path, or ``REV:`` for a git revision."""
+    if spec.endswith(":") and not Path(spec).exists():
+        rev = spec[:-1]
+
+        def show(path: str) -> str:
+            try:
+                return subprocess.run(["git", "-C", str(ROOT), "show", f"{rev}:{path}"], check=True,
+                                      capture_output=True, text=True).stdout  # fmt: skip
+            except (OSError, subprocess.CalledProcessError) as exc:
+                raise SystemExit(f"variant {spec!r}: cannot read {path} at revision {rev!r} ({exc})") from None
+
+        return show("runtime/uqh_empc.c"), show("runtime/uqh_empc.h")
+    path = Path(spec)
+    if not path.is_file():
+        raise SystemExit(f"variant {spec!r}: not a file (nor REV: for a git revision)")
+    return path.read_text(), (RUNTIME / "uqh_empc.h").read_text()
+
+
+def _compile(cc: str, args: list[str]) -> None:
+    done = subprocess.run([cc, *args], capture_output=True, text=True)
+    if done.returncode != 0:
+        raise SystemExit(f"{cc} {' '.join(args)} failed:\n{done.stderr}")
+
+
+def _build(variants: list[str], tables, work: Path) -> list[ctypes.CDLL]:
+    """One shared library per variant; the exported tables are compiled once per distinct header."""
+    from uqh_empc.export_c import export_c
+
+    cc = shutil.which(os.environ.get("CC") or "cc")
+    if cc is None:
+        raise SystemExit("benchmarks/c_variants.py needs a C compiler (cc)")
+    export_c(tables, work / "tables", "double")
+    table_sources = sorted((work / "tables").glob("uqh_empc_*.c"))
+    objects: dict[str, list[str]] = {}
+    libs = []
+    for i, spec in enumerate(variants):
+        source, header = _variant_sources(spec)
+        key = hashlib.sha256(header.encode()).hexdigest()[:12]
+        include = work / f"include-{key}"
+        if key not in objects:
+            include.mkdir()
+            (include / "uqh_empc.h").write_text(header)
+            out = work / f"obj-{key}"
+            out.mkdir()
+            paths = [out / (src.stem + ".o") for src in [*table_sources, BENCH_C]]
+            jobs = [[*C_FLAGS, f"-I{include}", f"-I{work / 'tables'}", "-c", str(src), "-o", str(obj)]
+                    for src, obj in zip([*table_sources, BENCH_C], paths)]  # fmt: skip
+            with ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:
+                list(pool.map(lambda a: _compile(cc, a), jobs))
+            objects[key] = [str(p) for p in paths]
+        src = work / f"variant{i}.c"
+        src.write_text(source)
+        lib = work / f"libvariant{i}.so"
+        _compile(cc, [*C_FLAGS, "-shared", f"-I{include}", str(src), *objects[key], "-o", str(lib)])
+        handle = ctypes.CDLL(str(lib), mode=os.RTLD_LOCAL)
+        handle.bench_controller.restype = ctypes.c_void_p
+        handle.bench_controller.argtypes = [ctypes.c_int, ctypes.c_int]
+        handle.bench_loop.restype = ctypes.c_double
+        handle.bench_loop.argtypes = [ctypes.c_void_p, ctypes.c_int, ctypes.c_void_p, ctypes.c_int,
+                                      ctypes.POINTER(ctypes.c_double)]  # fmt: skip
+        libs.append(handle)
+    return libs
+
+
+def _paired(libs, loop: str, mode: int, theta: np.ndarray, rounds: int, reps: int) -> list[dict]:
+    """Per variant: median and minimum ns per first move, and the median within-round ratio to the first."""
+    theta = np.ascontiguousarray(theta, dtype=np.float64)
+    descs = [lib.bench_controller(0 if loop == "attitude" else 1, mode) for lib in libs]
+    checksum = ctypes.c_double()
+    times = np.empty((rounds, len(libs)))
+    for r in range(rounds):
+        for v, (lib, desc) in enumerate(zip(libs, descs)):
+            times[r, v] = lib.bench_loop(desc, theta.shape[0], theta.ctypes.data, reps, ctypes.byref(checksum))
+    if times.min() < 0:
+        raise SystemExit(f"{loop}-{mode}: an evaluation failed in the C loop")
+    ratios = times / times[:, :1]
+    return [{"median_ns": float(np.median(times[:, v])), "min_ns": float(times[:, v].min()),
+             "ratio": float(np.median(ratios[:, v]))} for v in range(len(libs))]  # fmt: skip
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("variants", nargs="+", metavar="VARIANT", help="uqh_empc.c path or REV: (at least two)")
+    parser.add_argument("--tables", default=str(ROOT / "tables" / "seed"))
+    parser.add_argument("--controllers", default="attitude-1,attitude-6",
+                        help="comma-separated loop-mode list (default attitude-1,attitude-6)")  # fmt: skip
+    parser.add_argument("--rounds", type=int, default=24)
+    parser.add_argument("--points", type=int, default=2000)
+    parser.add_argument("--reps", type=int, default=20, help="passes over the points per timed loop")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--json", help="also write the results to this file")
+    args = parser.parse_args(argv)
+    if len(args.variants) < 2:
+        parser.error("give at least two variants (the first is the reference)")
+    for name in ("rounds", "points", "reps"):
+        if getattr(args, name) < 1:
+            parser.error(f"--{name} must be at least 1; got {getattr(args, name)}")
+
+    from uqh_empc.runtime import TableError, load_tables
+
+    try:
+        tables = load_tables(args.tables)
+    except TableError as exc:
+        raise SystemExit(f"--tables: {exc}") from None
+    wanted = []
+    for item in args.controllers.split(","):
+        loop, _, mode = item.strip().partition("-")
+        if not mode.isdigit() or (loop, int(mode)) not in tables.controllers:
+            raise SystemExit(f"--controllers: {item.strip()!r} is not a controller of {args.tables}")
+        wanted.append((loop, int(mode)))
+    rng = np.random.default_rng(args.seed)
+    work = Path(tempfile.mkdtemp(prefix="uqh-empc-variants-"))
+    try:
+        print(f"compiling {len(args.variants)} variants ...", file=sys.stderr, flush=True)
+        libs = _build(args.variants, tables, work)
+        results = []
+        print("| controller | variant | median ns | min ns | median ratio to the first |")
+        print("|---|---|---|---|---|")
+        for loop, mode in wanted:
+            a = tables.controller(loop, mode).arrays
+            lo, hi = a["theta_lo"], a["theta_hi"]
+            theta = lo + (hi - lo) * rng.uniform(size=(args.points, lo.size))
+            for spec, row in zip(args.variants, _paired(libs, loop, mode, theta, args.rounds, args.reps)):
+                results.append({"controller": f"{loop}-{mode}", "variant": spec, **row})
+                print(f"| {loop}-{mode} | `{spec}` | {row['median_ns']:.1f} | {row['min_ns']:.1f} | {row['ratio']:.3f} |",
+                      flush=True)  # fmt: skip
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+    if args.json:
+        Path(args.json).write_text(json.dumps({"rounds": args.rounds, "points": args.points, "reps": args.reps,
+                                               "seed": args.seed, "results": results}, indent=1) + "\n")  # fmt: skip
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
