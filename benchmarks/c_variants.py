@@ -18,7 +18,9 @@ revision whose ``runtime/uqh_empc.c`` and ``runtime/uqh_empc.h`` are taken (``HE
 ``bf1b91c:``); the first variant is the reference of the ratios. The libraries are compiled with
 the flags of ``benchmarks/runtime.py`` (``-std=c99 -O2 -ffp-contract=off``) and time
 ``bench_loop`` of ``benchmarks/runtime_bench.c``: the mean nanoseconds of one
-``uqh_empc_evaluate`` over uniform samples of each controller's box.
+``uqh_empc_evaluate`` over uniform samples of each controller's box. The last column tells
+whether a variant's loop checksum (the sum of the first components of all first moves) equals
+the first variant's: a change meant to keep the results must keep it.
 """
 
 from __future__ import annotations
@@ -110,19 +112,24 @@ def _build(variants: list[str], tables, work: Path) -> list[ctypes.CDLL]:
 
 
 def _paired(libs, loop: str, mode: int, theta: np.ndarray, rounds: int, reps: int) -> list[dict]:
-    """Per variant: median and minimum ns per first move, and the median within-round ratio to the first."""
+    """Per variant: median and minimum ns per first move, the median within-round ratio to the first,
+    and whether its loop's checksum (the sum of every first move's first component, in the loop's
+    order) equals the first variant's: a quick sign of the same results."""
     theta = np.ascontiguousarray(theta, dtype=np.float64)
     descs = [lib.bench_controller(0 if loop == "attitude" else 1, mode) for lib in libs]
     checksum = ctypes.c_double()
     times = np.empty((rounds, len(libs)))
+    sums = np.empty((rounds, len(libs)))
     for r in range(rounds):
         for v, (lib, desc) in enumerate(zip(libs, descs)):
             times[r, v] = lib.bench_loop(desc, theta.shape[0], theta.ctypes.data, reps, ctypes.byref(checksum))
+            sums[r, v] = checksum.value
     if times.min() < 0:
         raise SystemExit(f"{loop}-{mode}: an evaluation failed in the C loop")
     ratios = times / times[:, :1]
     return [{"median_ns": float(np.median(times[:, v])), "min_ns": float(times[:, v].min()),
-             "ratio": float(np.median(ratios[:, v]))} for v in range(len(libs))]  # fmt: skip
+             "ratio": float(np.median(ratios[:, v])), "same_checksum": bool(np.array_equal(sums[:, v], sums[:, 0]))}
+            for v in range(len(libs))]  # fmt: skip
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -161,15 +168,16 @@ def main(argv: list[str] | None = None) -> int:
         print(f"compiling {len(args.variants)} variants ...", file=sys.stderr, flush=True)
         libs = _build(args.variants, tables, work)
         results = []
-        print("| controller | variant | median ns | min ns | median ratio to the first |")
-        print("|---|---|---|---|---|")
+        print("| controller | variant | median ns | min ns | median ratio to the first | checksum as the first's |")
+        print("|---|---|---|---|---|---|")
         for loop, mode in wanted:
             a = tables.controller(loop, mode).arrays
             lo, hi = a["theta_lo"], a["theta_hi"]
             theta = lo + (hi - lo) * rng.uniform(size=(args.points, lo.size))
             for spec, row in zip(args.variants, _paired(libs, loop, mode, theta, args.rounds, args.reps)):
                 results.append({"controller": f"{loop}-{mode}", "variant": spec, **row})
-                print(f"| {loop}-{mode} | `{spec}` | {row['median_ns']:.1f} | {row['min_ns']:.1f} | {row['ratio']:.3f} |",
+                same = "yes" if row["same_checksum"] else "**no**"
+                print(f"| {loop}-{mode} | `{spec}` | {row['median_ns']:.1f} | {row['min_ns']:.1f} | {row['ratio']:.3f} | {same} |",
                       flush=True)  # fmt: skip
     finally:
         shutil.rmtree(work, ignore_errors=True)
