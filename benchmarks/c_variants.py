@@ -28,10 +28,10 @@ from __future__ import annotations
 import argparse
 import ctypes
 import hashlib
+import importlib.util
 import json
 import os
 import shutil
-import statistics
 import subprocess
 import sys
 import tempfile
@@ -40,10 +40,18 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-RUNTIME = ROOT / "runtime"
-BENCH_C = Path(__file__).resolve().parent / "runtime_bench.c"
-C_FLAGS = ["-std=c99", "-O2", "-ffp-contract=off", "-fPIC"]
+def _runtime_benchmark():
+    """``benchmarks/runtime.py`` as a module (its paths, flags and the C loop's signatures), loaded
+    by file path: the name ``runtime`` also names the repository's C directory."""
+    spec = importlib.util.spec_from_file_location("uqh_empc_runtime_benchmark", Path(__file__).with_name("runtime.py"))
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+_BENCH = _runtime_benchmark()
+ROOT, RUNTIME, BENCH_C = _BENCH.ROOT, _BENCH.RUNTIME, _BENCH.BENCH_C
+C_FLAGS = [flag for flag in _BENCH.C_FLAGS if flag != "-shared"]  # objects first, then one library each
 
 
 def _variant_sources(spec: str) -> tuple[str, str]:
@@ -101,13 +109,7 @@ def _build(variants: list[str], tables, work: Path) -> list[ctypes.CDLL]:
         src.write_text(source)
         lib = work / f"libvariant{i}.so"
         _compile(cc, [*C_FLAGS, "-shared", f"-I{include}", str(src), *objects[key], "-o", str(lib)])
-        handle = ctypes.CDLL(str(lib), mode=os.RTLD_LOCAL)
-        handle.bench_controller.restype = ctypes.c_void_p
-        handle.bench_controller.argtypes = [ctypes.c_int, ctypes.c_int]
-        handle.bench_loop.restype = ctypes.c_double
-        handle.bench_loop.argtypes = [ctypes.c_void_p, ctypes.c_int, ctypes.c_void_p, ctypes.c_int,
-                                      ctypes.POINTER(ctypes.c_double)]  # fmt: skip
-        libs.append(handle)
+        libs.append(_BENCH.bench_signatures(ctypes.CDLL(str(lib), mode=os.RTLD_LOCAL)))
     return libs
 
 

@@ -46,6 +46,7 @@ ROOT = Path(__file__).resolve().parents[1]
 RUNTIME = ROOT / "runtime"
 BENCH_C = Path(__file__).resolve().parent / "runtime_bench.c"
 C_FLAGS = ["-std=c99", "-O2", "-ffp-contract=off", "-fPIC", "-shared"]
+"""Flags of the timed C library (``benchmarks/c_variants.py`` compiles with them too)."""
 
 GOALS = {
     "c_attitude_ns": 200.0,
@@ -119,6 +120,17 @@ def _tests_on_path(table, theta: np.ndarray) -> np.ndarray:
     return count
 
 
+def bench_signatures(lib: ctypes.CDLL) -> ctypes.CDLL:
+    """``lib`` with the ctypes signatures of the functions of ``runtime_bench.c``."""
+    lib.bench_controller.restype = ctypes.c_void_p
+    lib.bench_controller.argtypes = [ctypes.c_int, ctypes.c_int]
+    lib.bench_loop.restype = ctypes.c_double
+    lib.bench_loop.argtypes = [ctypes.c_void_p, ctypes.c_int, ctypes.c_void_p, ctypes.c_int, ctypes.POINTER(ctypes.c_double)]
+    lib.bench_modes.restype = ctypes.c_double
+    lib.bench_modes.argtypes = [ctypes.c_int, ctypes.c_void_p, ctypes.c_int]
+    return lib
+
+
 def _build_c(table_set, work: Path) -> ctypes.CDLL:
     from uqh_empc.export_c import export_c
 
@@ -129,13 +141,7 @@ def _build_c(table_set, work: Path) -> ctypes.CDLL:
     sources = [str(RUNTIME / "uqh_empc.c"), str(BENCH_C), *sorted(str(p) for p in (work / "tables").glob("uqh_empc_*.c"))]
     lib_path = work / "libbench.so"
     subprocess.run([cc, *C_FLAGS, f"-I{RUNTIME}", f"-I{work / 'tables'}", *sources, "-o", str(lib_path)], check=True)
-    lib = ctypes.CDLL(str(lib_path))
-    lib.bench_controller.restype = ctypes.c_void_p
-    lib.bench_controller.argtypes = [ctypes.c_int, ctypes.c_int]
-    lib.bench_loop.restype = ctypes.c_double
-    lib.bench_loop.argtypes = [ctypes.c_void_p, ctypes.c_int, ctypes.c_void_p, ctypes.c_int, ctypes.POINTER(ctypes.c_double)]
-    lib.bench_modes.restype = ctypes.c_double
-    lib.bench_modes.argtypes = [ctypes.c_int, ctypes.c_void_p, ctypes.c_int]
+    lib = bench_signatures(ctypes.CDLL(str(lib_path)))
     return lib, {(c.loop, c.mode): c for c in report.controllers}
 
 
