@@ -279,14 +279,15 @@ def run(args) -> dict:
             with quiet_stdout():
                 online.first_move(few[0])
                 osqp_s = _median_per_call(online.first_move, few, max(1, args.repeats // 3))
-                osqp_du0 = np.array([online.first_move(th) for th in few[:20]])
+                checked = few[:20]  # the first moves compared with the table's
+                osqp_du0 = np.array([online.first_move(th) for th in checked])
             r["osqp_us"] = 1e6 * osqp_s
             daqp_py, daqp_internal, daqp_du0 = _daqp(qp, theta, table.n_u)
             r["daqp_python_us"] = 1e6 * daqp_py
             r["daqp_internal_us"] = 1e6 * daqp_internal
             table_du0 = table.evaluate(theta).du0
             r["max_diff_daqp"] = float(np.nanmax(np.abs(daqp_du0 - table_du0)))
-            r["max_diff_osqp"] = float(np.max(np.abs(osqp_du0 - table_du0[:20])))
+            r["max_diff_osqp"] = float(np.max(np.abs(osqp_du0 - table_du0[: len(checked)])))
             r["bytes_double"] = exported[(loop, mode)].bytes_double  # what export-c writes
             r["bytes_float"] = exported[(loop, mode)].bytes_float
             rows.append(r)
