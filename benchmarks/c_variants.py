@@ -15,7 +15,10 @@ Usage::
 
 A variant is a path to a ``uqh_empc.c`` (the header of ``runtime/`` is used), or ``REV:``, a git
 revision whose ``runtime/uqh_empc.c`` and ``runtime/uqh_empc.h`` are taken (``HEAD:``,
-``bf1b91c:``); the first variant is the reference of the ratios. The libraries are compiled with
+``bf1b91c:``), optionally followed by ``@fast`` or ``@compact``: the layout of the exported tables
+(``uqh-empc export-c --layout``; default fast). The tables are exported by the installed package, so
+a revision whose descriptor differs from the current one (runtime 4.x before 5.0) does not build
+with them. The first variant is the reference of the ratios. The libraries are compiled with
 the flags of ``benchmarks/runtime.py`` (``-std=c99 -O2 -ffp-contract=off``) and time
 ``bench_loop`` of ``benchmarks/runtime_bench.c``: the mean nanoseconds of one
 ``uqh_empc_evaluate`` over uniform samples of each controller's box. The last column tells
@@ -54,6 +57,14 @@ ROOT, RUNTIME, BENCH_C = _BENCH.ROOT, _BENCH.RUNTIME, _BENCH.BENCH_C
 C_FLAGS = [flag for flag in _BENCH.C_FLAGS if flag != "-shared"]  # objects first, then one library each
 
 
+def _split_layout(spec: str) -> tuple[str, str]:
+    """(source spec, layout) of a variant ``SPEC[@fast|@compact]``."""
+    base, at, layout = spec.rpartition("@")
+    if at and layout in ("fast", "compact"):
+        return base, layout
+    return spec, "fast"
+
+
 def _variant_sources(spec: str) -> tuple[str, str]:
     """(C source text, header text) of a variant: a file path, or ``REV:`` for a git revision."""
     if spec.endswith(":") and not Path(spec).exists():
@@ -86,13 +97,16 @@ def _build(variants: list[str], tables, work: Path) -> list[ctypes.CDLL]:
     cc = shutil.which(os.environ.get("CC") or "cc")
     if cc is None:
         raise SystemExit("benchmarks/c_variants.py needs a C compiler (cc)")
-    export_c(tables, work / "tables", "double")
-    table_sources = sorted((work / "tables").glob("uqh_empc_*.c"))
     objects: dict[str, list[str]] = {}
     libs = []
     for i, spec in enumerate(variants):
+        spec, layout = _split_layout(spec)
+        exported = work / f"tables-{layout}"
+        if not exported.exists():
+            export_c(tables, exported, "double", layout=layout)
+        table_sources = sorted(exported.glob("uqh_empc_*.c"))
         source, header = _variant_sources(spec)
-        key = hashlib.sha256(header.encode()).hexdigest()[:12]
+        key = hashlib.sha256(header.encode()).hexdigest()[:12] + "-" + layout
         include = work / f"include-{key}"
         if key not in objects:
             include.mkdir()
@@ -100,7 +114,7 @@ def _build(variants: list[str], tables, work: Path) -> list[ctypes.CDLL]:
             out = work / f"obj-{key}"
             out.mkdir()
             paths = [out / (src.stem + ".o") for src in [*table_sources, BENCH_C]]
-            jobs = [[*C_FLAGS, f"-I{include}", f"-I{work / 'tables'}", "-c", str(src), "-o", str(obj)]
+            jobs = [[*C_FLAGS, f"-I{include}", f"-I{exported}", "-c", str(src), "-o", str(obj)]
                     for src, obj in zip([*table_sources, BENCH_C], paths)]  # fmt: skip
             with ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:
                 list(pool.map(lambda a: _compile(cc, a), jobs))

@@ -75,6 +75,11 @@ static int uqh_empc_descriptor_ok(const uqh_empc_controller *c)
         c->len_region_rows < 0) {
         return 0;
     }
+    if (c->list_row_offsets != NULL &&
+        (c->list_rows == NULL || c->len_list_rows < 0 || c->list_row_offsets[0] != 0 ||
+         c->list_row_offsets[c->len_list_regions] != c->len_list_rows)) {
+        return 0; /* resolved rows: offsets from 0 to their array's length */
+    }
     if (c->law_offsets[0] != 0 || c->law_offsets[c->n_u] != c->n_laws) {
         return 0;
     }
@@ -150,11 +155,12 @@ static int32_t uqh_empc_lowest_bit(uint32_t m)
     return (int32_t)position[(uint32_t)(((uint64_t)low * UINT64_C(0x077CB531)) & UINT64_C(0xffffffff)) >> 27];
 }
 
-/* v = a . t - b (or b - a . t) of region row q at t, in the contract's order. Returns 0 for
- * an invalid reference (v not written), else 1. */
-static int uqh_empc_row_value(const uqh_empc_controller *c, int32_t q, const uqh_empc_real *t, uqh_empc_real *v)
+/* v = a . t - b (or b - a . t) of the row reference ref (+-(h+1): hyperplane h, as in
+ * region_rows) at t, in the contract's order. Returns 0 for an invalid reference (v not
+ * written), else 1. */
+static int uqh_empc_row_value(const uqh_empc_controller *c, int32_t ref, const uqh_empc_real *t, uqh_empc_real *v)
 {
-    const int32_t n = c->n_theta, ref = c->region_rows[q];
+    const int32_t n = c->n_theta;
     const uqh_empc_store *a;
     uqh_empc_real s;
     if (ref == 0 || ref < -c->n_hyperplanes || ref > c->n_hyperplanes) {
@@ -166,14 +172,16 @@ static int uqh_empc_row_value(const uqh_empc_controller *c, int32_t q, const uqh
     return 1;
 }
 
-/* The rows of region r that mask selects (row i when i >= 32 or bit i is set), lowest first:
- * uqh_empc_rows_start sets the scan up (0 for an invalid region), uqh_empc_rows_next gives
- * the next row, or -1 after the last. */
+/* The row references a region or a list entry tests, in order: refs[q] for the q given by
+ * uqh_empc_rows_next (-1 after the last). For a region under a mask: row i of the region when
+ * i >= 32 or bit i is set, lowest first; for an entry with resolved rows: its list_rows. */
 typedef struct {
-    uint32_t mask; /* the selected rows among the first 32, not yet given */
-    int32_t lo, q, hi; /* the region's rows [lo, hi); q the next row from lo + 32 on */
+    const int32_t *refs;
+    uint32_t mask;     /* the selected rows among the first 32, not yet given (a region under a mask) */
+    int32_t lo, q, hi; /* the rows [lo, hi) of refs; q the next row from lo + 32 on (resolved: from lo) */
 } uqh_empc_rows;
 
+/* The rows of region r that mask selects; 0 for an invalid region. */
 static int uqh_empc_rows_start(const uqh_empc_controller *c, int32_t r, uint32_t mask, uqh_empc_rows *it)
 {
     if (r < 0 || r >= c->n_regions || !uqh_empc_span(c->region_offsets, r, c->len_region_rows, &it->lo, &it->hi)) {
@@ -182,8 +190,31 @@ static int uqh_empc_rows_start(const uqh_empc_controller *c, int32_t r, uint32_t
     if (it->hi - it->lo < 32) {
         mask &= ((uint32_t)1 << (it->hi - it->lo)) - 1u; /* bits beyond the region's rows select nothing */
     }
+    it->refs = c->region_rows;
     it->mask = mask;
     it->q = it->lo + 32;
+    return 1;
+}
+
+/* The mask of list entry e (every row without list masks). */
+static uint32_t uqh_empc_entry_mask(const uqh_empc_controller *c, int32_t e)
+{
+    return c->list_masks != NULL ? c->list_masks[e] : ~(uint32_t)0;
+}
+
+/* The rows list entry e (valid index) tests: its resolved rows, else its region's rows under its
+ * mask; 0 for an invalid span or region. */
+static int uqh_empc_entry_start(const uqh_empc_controller *c, int32_t e, uqh_empc_rows *it)
+{
+    if (c->list_row_offsets == NULL) {
+        return uqh_empc_rows_start(c, c->list_regions[e], uqh_empc_entry_mask(c, e), it);
+    }
+    if (!uqh_empc_span(c->list_row_offsets, e, c->len_list_rows, &it->lo, &it->hi)) {
+        return 0;
+    }
+    it->refs = c->list_rows;
+    it->mask = 0;
+    it->q = it->lo;
     return 1;
 }
 
@@ -197,19 +228,14 @@ static int32_t uqh_empc_rows_next(uqh_empc_rows *it)
     return it->q < it->hi ? it->q++ : -1;
 }
 
-/* Whether region r (rows selected by mask) holds t, every row v <= list_tol: 1, 0 at the first
- * violated row, -1 for an invalid region or row reference. Pass 1 of a list: stops early and
- * keeps no values. */
-static int uqh_empc_holds(const uqh_empc_controller *c, int32_t r, uint32_t mask, const uqh_empc_real *t)
+/* Whether every row of it holds at t (v <= list_tol): 1, 0 at the first violated row, -1 for an
+ * invalid row reference. Pass 1 of a list: stops early and keeps no values. */
+static int uqh_empc_holds(const uqh_empc_controller *c, uqh_empc_rows *it, const uqh_empc_real *t)
 {
-    uqh_empc_rows it;
     uqh_empc_real v;
     int32_t q;
-    if (!uqh_empc_rows_start(c, r, mask, &it)) {
-        return -1;
-    }
-    while ((q = uqh_empc_rows_next(&it)) >= 0) {
-        if (!uqh_empc_row_value(c, q, t, &v)) {
+    while ((q = uqh_empc_rows_next(it)) >= 0) {
+        if (!uqh_empc_row_value(c, it->refs[q], t, &v)) {
             return -1;
         }
         if (!(v <= c->list_tol)) {
@@ -219,21 +245,16 @@ static int uqh_empc_holds(const uqh_empc_controller *c, int32_t r, uint32_t mask
     return 1;
 }
 
-/* The largest v over the rows of region r that mask selects (pass 2 of a list; the first row
- * sets it, *worst is left as is without a row). Returns 0 for an invalid region or row
- * reference, else 1. */
-static int uqh_empc_worst_row(const uqh_empc_controller *c, int32_t r, uint32_t mask, const uqh_empc_real *t,
+/* The largest v over the rows of it (pass 2 of a list; the first row sets it, *worst is left as
+ * is without a row). Returns 0 for an invalid row reference, else 1. */
+static int uqh_empc_worst_row(const uqh_empc_controller *c, uqh_empc_rows *it, const uqh_empc_real *t,
                               uqh_empc_real *worst)
 {
-    uqh_empc_rows it;
     uqh_empc_real v;
     int32_t q;
     int first = 1;
-    if (!uqh_empc_rows_start(c, r, mask, &it)) {
-        return 0;
-    }
-    while ((q = uqh_empc_rows_next(&it)) >= 0) {
-        if (!uqh_empc_row_value(c, q, t, &v)) {
+    while ((q = uqh_empc_rows_next(it)) >= 0) {
+        if (!uqh_empc_row_value(c, it->refs[q], t, &v)) {
             return 0;
         }
         if (first || v > *worst) {
@@ -244,29 +265,38 @@ static int uqh_empc_worst_row(const uqh_empc_controller *c, int32_t r, uint32_t 
     return 1;
 }
 
-/* The mask of list entry e (every row without list masks). */
-static uint32_t uqh_empc_entry_mask(const uqh_empc_controller *c, int32_t e)
-{
-    return c->list_masks != NULL ? c->list_masks[e] : ~(uint32_t)0;
-}
-
 /* The region of list g at t: the first holding t, else the least violated (first of ties). */
 static int32_t uqh_empc_pick(const uqh_empc_controller *c, int32_t g, const uqh_empc_real *t)
 {
+    uqh_empc_rows it;
     int32_t lo, hi, e, best = -1;
     uqh_empc_real worst = 0, least = 0;
     if (g < 0 || g >= c->n_lists || !uqh_empc_span(c->list_offsets, g, c->len_list_regions, &lo, &hi) || hi == lo) {
         return UQH_EMPC_BAD;
     }
     for (e = lo; e < hi; ++e) { /* pass 1 */
-        const int held = uqh_empc_holds(c, c->list_regions[e], uqh_empc_entry_mask(c, e), t);
+        const int32_t r = c->list_regions[e];
+        int held = -1;
+        if (r >= 0 && r < c->n_regions) {
+            if (c->list_row_offsets != NULL) {
+                int32_t q, end;
+                held = uqh_empc_span(c->list_row_offsets, e, c->len_list_rows, &q, &end) ? 1 : -1;
+                for (; held > 0 && q < end; ++q) { /* the resolved rows: one run of references */
+                    uqh_empc_real v;
+                    held = !uqh_empc_row_value(c, c->list_rows[q], t, &v) ? -1 : (v <= c->list_tol);
+                }
+            } else if (uqh_empc_entry_start(c, e, &it)) {
+                held = uqh_empc_holds(c, &it, t);
+            }
+        }
         if (held != 0) {
-            return held > 0 ? c->list_regions[e] : UQH_EMPC_BAD;
+            return held > 0 ? r : UQH_EMPC_BAD;
         }
     }
     /* pass 2: t is in none of them (a numerical gap); each has a row, else it would hold */
     for (e = lo; e < hi; ++e) {
-        (void)uqh_empc_worst_row(c, c->list_regions[e], uqh_empc_entry_mask(c, e), t, &worst); /* checked in pass 1 */
+        (void)uqh_empc_entry_start(c, e, &it); /* checked in pass 1 */
+        (void)uqh_empc_worst_row(c, &it, t, &worst);
         if (e == lo || worst < least) {
             least = worst;
             best = c->list_regions[e];
@@ -463,6 +493,7 @@ int uqh_empc_check(const uqh_empc_controller *c)
 {
     int32_t k, g, r, j, lo, hi, e;
     uqh_empc_real worst;
+    uqh_empc_rows it;
     if (!uqh_empc_descriptor_ok(c)) {
         return UQH_EMPC_STATUS_BAD_TABLE;
     }
@@ -491,7 +522,7 @@ int uqh_empc_check(const uqh_empc_controller *c)
     for (r = 0; r < c->n_regions; ++r) {
         /* the rows' references, at the centre t = 0 (the values do not matter) */
         static const uqh_empc_real zero[UQH_EMPC_MAX_THETA] = {0};
-        if (!uqh_empc_worst_row(c, r, ~(uint32_t)0, zero, &worst)) {
+        if (!uqh_empc_rows_start(c, r, ~(uint32_t)0, &it) || !uqh_empc_worst_row(c, &it, zero, &worst)) {
             return UQH_EMPC_STATUS_BAD_TABLE;
         }
         for (j = 0; j < c->n_u; ++j) {
@@ -500,6 +531,22 @@ int uqh_empc_check(const uqh_empc_controller *c)
                 return UQH_EMPC_STATUS_BAD_TABLE;
             }
         }
+    }
+    /* resolved rows: every entry's are exactly its region's rows under its mask, in order */
+    for (e = 0; c->list_row_offsets != NULL && e < c->len_list_regions; ++e) {
+        uqh_empc_rows own;
+        int32_t q, p;
+        if (!uqh_empc_entry_start(c, e, &own) ||
+            !uqh_empc_rows_start(c, c->list_regions[e], uqh_empc_entry_mask(c, e), &it)) {
+            return UQH_EMPC_STATUS_BAD_TABLE;
+        }
+        do {
+            q = uqh_empc_rows_next(&own);
+            p = uqh_empc_rows_next(&it);
+            if ((q < 0) != (p < 0) || (q >= 0 && own.refs[q] != it.refs[p])) {
+                return UQH_EMPC_STATUS_BAD_TABLE;
+            }
+        } while (q >= 0);
     }
     return UQH_EMPC_STATUS_OK;
 }
@@ -513,11 +560,11 @@ int uqh_empc_worst_case_tests(const uqh_empc_controller *c)
     for (g = 0; g < c->n_lists; ++g) {
         int32_t rows = 0;
         for (e = c->list_offsets[g]; e < c->list_offsets[g + 1]; ++e) {
-            const int32_t r = c->list_regions[e], count = c->region_offsets[r + 1] - c->region_offsets[r];
-            const uint32_t mask = uqh_empc_entry_mask(c, e);
-            int32_t i, tested = 0;
-            for (i = 0; i < count; ++i) { /* the rows the entry tests */
-                tested += i >= 32 || ((mask >> i) & 1u) ? 1 : 0;
+            uqh_empc_rows it;
+            int32_t tested = 0;
+            (void)uqh_empc_entry_start(c, e, &it); /* valid: checked */
+            while (uqh_empc_rows_next(&it) >= 0) { /* the rows the entry tests */
+                ++tested;
             }
             if (tested > INT32_MAX - rows) {
                 return -1;

@@ -38,7 +38,11 @@
 extern "C" {
 #endif
 
-/* 4.2: the dot products' first 16 terms are written out instead of a counted loop (the same
+/* 5.0: resolved list rows (export-c --layout fast, the default): the descriptor gains len_list_rows,
+ * list_row_offsets and list_rows, each list entry's tested rows in order, so that pass 1 reads an
+ * entry's row references in one run instead of its region's offsets, rows and mask (about 15 %
+ * faster on the coupled attitude modes); NULL (--layout compact): as 4.2. The same results.
+ * 4.2: the dot products' first 16 terms are written out instead of a counted loop (the same
  * sums in the same order: the same results as 4.1).
  * 4.1: the tree walk forms a node's and its children's dot products together, then takes the
  * two decisions, and pass 1 of a list keeps no row values (the same results as 4.0).
@@ -46,8 +50,8 @@ extern "C" {
  * selects (the descriptor gains list_masks after list_regions).
  * 3.0: uqh_empc_evaluate returns the status and writes the (int64) law index to an
  * out-parameter (2.x returned the law index as an int, limited to 2^31 - 1). */
-#define UQH_EMPC_VERSION_MAJOR 4
-#define UQH_EMPC_VERSION_MINOR 2
+#define UQH_EMPC_VERSION_MAJOR 5
+#define UQH_EMPC_VERSION_MINOR 0
 /** Table-format schema the evaluator implements (docs/table-format.md). */
 #define UQH_EMPC_SCHEMA 3
 
@@ -124,6 +128,7 @@ typedef struct uqh_empc_controller {
     int32_t len_region_offsets; /* region_offsets: n_regions + 1 */
     int32_t len_region_rows;    /* region_rows: region_offsets[n_regions] */
     int32_t len_region_law;     /* region_law: n_regions * n_u */
+    int32_t len_list_rows;      /* list_rows: list_row_offsets[len_list_regions] (0 without them) */
     uqh_empc_real box_tol;      /* |t_i| > 1 + box_tol is outside the box (>= 0) */
     uqh_empc_real list_tol;     /* a region holds t when every row has a . t - b <= list_tol (finite) */
     const uqh_empc_store *center;    /* [n_theta] box centre */
@@ -138,6 +143,10 @@ typedef struct uqh_empc_controller {
     const int32_t *list_regions;     /* [len_list_regions] the lists' regions, in check order */
     const uint32_t *list_masks;      /* [len_list_regions] rows an entry tests: row i of its region when
                                       * i >= 32 or bit i is set; NULL: every row */
+    const int32_t *list_row_offsets; /* [len_list_regions + 1] or NULL: entry e tests the rows
+                                      * list_rows[list_row_offsets[e] .. [e+1]) (resolved rows) */
+    const int32_t *list_rows;        /* [len_list_rows] each entry's tested rows, in order, as
+                                      * region_rows references: those its mask selects */
     const uqh_empc_store *hyperplanes;  /* [n_hyperplanes][n_theta + 1]: facet a . t <= b */
     const int32_t *region_offsets;      /* [n_regions + 1] region r: region_rows[region_offsets[r] .. [r+1]) */
     const int32_t *region_rows;         /* [len_region_rows] +(h+1): a_h . t <= b_h; -(h+1): the reverse */

@@ -146,7 +146,7 @@ def test_corrupted_descriptor_returns_bad_table(table_set, clibs):
                 cases[f"{name} + 1"] = _set(lib, name, value + 1)
                 cases[f"{name} - 1"] = _set(lib, name, value - 1)
         for name in FIELDS[FIELD["NODE_HP"] : FIELD["BOX_TOL"]] + FIELDS[FIELD["CENTER"] :]:
-            if name not in ("THETA_LO", "THETA_HI"):
+            if name not in ("THETA_LO", "THETA_HI", "LIST_ROW_OFFSETS"):  # (no resolved rows: the compact layout)
                 cases[f"NULL {name}"] = (lambda f: lambda k: lib.shim_clone_set_null(k, f))(FIELD[name])
         if a["node_hp"][0] >= 0:
             cases.update({
@@ -173,11 +173,20 @@ def test_corrupted_descriptor_returns_bad_table(table_set, clibs):
             assert np.all(du0 == 7.0) and np.all(laws == -9), f"{loop}-{mode} {name}: output written"
             assert check == int(Status.BAD_TABLE), f"{loop}-{mode} {name}: uqh_empc_check accepts it"
         # an entry out of range is caught by the check, and by the evaluation that reaches it
+        _, refs = table.entry_row_refs()
+        n_hp = int(a["hyperplanes"].shape[0])
+        assert refs.size and lib.shim_get_int(desc, FIELD["LEN_LIST_ROWS"]) == refs.size  # the fast layout
         entries = {
             "list entry": _set(lib, "LIST_REGIONS", n_regions, int(a["list_regions"].size) - 1),
             "region row 0": _set(lib, "REGION_ROWS", 0, int(a["region_rows"].size) - 1),
             "region row past the hyperplanes": _set(lib, "REGION_ROWS", -int(a["hyperplanes"].shape[0]) - 1),
             "region law": _set(lib, "REGION_LAW", int(np.diff(a["law_offsets"])[-1]), int(a["region_law"].size) - 1),
+            # the resolved rows (fast layout): a row not its region's, a reference past the hyperplanes, offsets
+            # going back
+            "resolved row of another hyperplane": _set(lib, "LIST_ROWS", int(refs[-1]) % n_hp + 1 if n_hp > 1 else -1,
+                                                       int(refs.size) - 1),
+            "resolved row past the hyperplanes": _set(lib, "LIST_ROWS", n_hp + 1, 0),
+            "resolved offsets going back": _set(lib, "LIST_ROW_OFFSETS", int(refs.size) + 1, 1),
             "leaf": _set(lib, "NODE_NEXT", 10**6, int(np.flatnonzero(a["node_hp"] < 0)[-1])),
         }
         for name, edit in entries.items():
@@ -213,6 +222,11 @@ def test_list_masks_skip_only_rows_that_hold_on_the_cell(table_set, clibs):
         clone = lib.shim_clone_new(desc)
         zeros = np.zeros(max(table.arrays["list_masks"].size, 1), dtype=np.uint32)
         try:
+            # the compact layout (no resolved rows: the masks select the rows) finds the same regions
+            lib.shim_clone_set_null(clone, FIELD["LIST_ROW_OFFSETS"])
+            d = lib.shim_clone_descriptor(clone)
+            assert lib.uqh_empc_check(d) == 0
+            assert [lib.shim_region(d, x.ctypes.data, x.size) for x in t] == with_masks, f"{loop}-{mode} compact"
             lib.shim_clone_set_masks(clone, None)
             d = lib.shim_clone_descriptor(clone)
             assert lib.uqh_empc_check(d) == 0
@@ -249,6 +263,23 @@ def test_example_replays_golden_vectors(cc, exports, tmp_path, storage, defines)
 def test_example_builds_strict(cc, exports, tmp_path):
     exe = tmp_path / "replay-strict"
     run(_example_cmd(cc, exports["double"], exe, [*STRICT, "-O2"]))
+    assert ", 0 failures," in run([str(exe)]).stdout
+
+
+def test_compact_layout_replays_golden_vectors(cc, table_set, tmp_path):
+    """``export-c --layout compact`` (no resolved list rows: NULL) builds strict and replays the
+    golden vectors; its data is smaller by exactly the resolved rows."""
+    from uqh_empc.export_c import export_c, resolved_bytes
+
+    compact = export_c(table_set, tmp_path / "compact", "double", layout="compact")
+    fast = export_c(table_set, tmp_path / "fast", "double")
+    assert (compact.layout, fast.layout) == ("compact", "fast")
+    for c, f in zip(compact.controllers, fast.controllers):
+        table = table_set.controller(c.loop, c.mode)
+        assert f.bytes_double - c.bytes_double == f.bytes_float - c.bytes_float == resolved_bytes(table) > 0
+        assert "_list_rows[" not in (compact.out / f"{c.symbol}.c").read_text()
+    exe = tmp_path / "replay-compact"
+    run(_example_cmd(cc, compact.out, exe, [*STRICT, "-O2"]))
     assert ", 0 failures," in run([str(exe)]).stdout
 
 

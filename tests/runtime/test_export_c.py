@@ -13,7 +13,7 @@ import pytest
 from crt_support import SEED
 from uqh_empc.cli import main
 from uqh_empc.export_c import DESCRIPTOR_ARRAYS as FIELDS
-from uqh_empc.export_c import c_float, export_c, worst_case_tests
+from uqh_empc.export_c import c_float, export_c, resolved_bytes, worst_case_tests
 from uqh_empc.runtime import embedded_bytes
 
 
@@ -50,8 +50,10 @@ def test_export_files_and_contents(table_set, tmp_path):
     for c in report.controllers:
         table = table_set.controller(c.loop, c.mode)
         box = 2 * table.n_theta  # theta_lo, theta_hi for uqh_empc_clip
-        assert c.bytes_double == embedded_bytes(table, "double") + 8 * box
-        assert c.bytes_float == embedded_bytes(table, "float") + 4 * box
+        resolved = resolved_bytes(table)  # the fast layout's list rows
+        assert c.bytes_double == embedded_bytes(table, "double") + 8 * box + resolved
+        assert c.bytes_float == embedded_bytes(table, "float") + 4 * box + resolved
+        derived = dict(zip(("list_row_offsets", "list_rows"), table.entry_row_refs()))
         body = (tmp_path / "c" / f"{c.symbol}.c").read_text()
         # every array of the descriptor reads back exactly (floats as the table's doubles)
         for name, kind in FIELDS:
@@ -60,7 +62,7 @@ def test_export_files_and_contents(table_set, tmp_path):
                 values = np.array([float.fromhex(x) for x in re.findall(r"-?0x[0-9a-fp.+-]+", text)])
             else:
                 values = np.array([int(x) for x in re.findall(r"-?\d+", text)])
-            expected = table.arrays[name].ravel()
+            expected = (derived[name] if name in derived else table.arrays[name]).ravel()
             np.testing.assert_array_equal(values[: expected.size], expected, err_msg=f"{c.symbol} {name}")
             assert values.size == max(expected.size, 1)
         assert "%" not in body and "e+" not in body.split("*/", 1)[1]  # hex floats only
@@ -94,27 +96,35 @@ def test_stale_controller_files_are_removed(table_set, tmp_path):
     assert not (out / "uqh_empc_attitude_99.c").exists() and (out / "notes.txt").exists()
 
 
-def test_cli_reports_bytes(table_set, tmp_path, capsys):
-    assert main(["export-c", "--tables", str(table_set.path), "--out", str(tmp_path / "o"), "--precision", "float"]) == 0
+@pytest.mark.parametrize("layout", ["fast", "compact", None])
+def test_cli_reports_bytes(table_set, tmp_path, capsys, layout):
+    flags = [] if layout is None else ["--layout", layout]  # the default is fast
+    out_dir = tmp_path / "o"
+    assert main(["export-c", "--tables", str(table_set.path), "--out", str(out_dir), "--precision", "float", *flags]) == 0
     out = capsys.readouterr().out
     tables = [table_set.controller(*k) for k in table_set.controllers]
-    total_d = sum(embedded_bytes(t, "double") + 16 * t.n_theta for t in tables)
-    total_f = sum(embedded_bytes(t, "float") + 8 * t.n_theta for t in tables)
+    resolved = 0 if layout == "compact" else sum(resolved_bytes(t) for t in tables)
+    total_d = sum(embedded_bytes(t, "double") + 16 * t.n_theta for t in tables) + resolved
+    total_f = sum(embedded_bytes(t, "float") + 8 * t.n_theta for t in tables) + resolved
     assert f"{total_d} bytes in double storage, {total_f} bytes in float storage" in out
-    assert "UQH_EMPC_STORAGE_IS_FLOAT" in (tmp_path / "o" / "uqh_empc_tables.h").read_text()
+    assert f"float storage, {layout or 'fast'} layout" in out
+    tables_h = (out_dir / "uqh_empc_tables.h").read_text()
+    assert "UQH_EMPC_STORAGE_IS_FLOAT" in tables_h and f'#define UQH_EMPC_TABLES_LAYOUT "{layout or "fast"}"' in tables_h
 
 
 def _cli(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "uqh_empc.cli", "export-c", *args], capture_output=True, text=True)
 
 
-@pytest.mark.parametrize("case", ["missing tables", "not a table set", "bad precision", "no --out", "out is a file", "unwritable out"])
+@pytest.mark.parametrize("case", ["missing tables", "not a table set", "bad precision", "bad layout", "no --out", "out is a file",
+                                  "unwritable out"])  # fmt: skip
 def test_cli_user_errors(table_set, tmp_path, case):
     good = str(table_set.path)
     args = {
         "missing tables": ["--tables", str(tmp_path / "nope"), "--out", str(tmp_path / "o")],
         "not a table set": ["--tables", str(tmp_path), "--out", str(tmp_path / "o")],
         "bad precision": ["--tables", good, "--out", str(tmp_path / "o"), "--precision", "half"],
+        "bad layout": ["--tables", good, "--out", str(tmp_path / "o"), "--layout", "tiny"],
         "no --out": ["--tables", good],
         "out is a file": ["--tables", good, "--out", str(tmp_path / "file")],
         "unwritable out": ["--tables", good, "--out", str(tmp_path / "ro" / "sub")],

@@ -18,6 +18,13 @@ def configure(parser: argparse.ArgumentParser) -> None:
         help="storage precision of the arrays (default double; float needs -DUQH_EMPC_STORAGE_FLOAT)",
     )
     parser.add_argument(
+        "--layout",
+        default="fast",
+        choices=("fast", "compact"),
+        help="fast (default): every list entry's tested rows resolved, about 15 %% faster point location for "
+        "about twice the data of the coupled attitude modes; compact: without them (same results)",
+    )
+    parser.add_argument(
         "--with-runtime", action="store_true",
         help="also copy the runtime sources (uqh_empc.h, uqh_empc.c) into --out: a self-contained directory",
     )  # fmt: skip
@@ -35,12 +42,13 @@ def run(args: argparse.Namespace) -> int:
     if out.exists() and not out.is_dir():
         raise UserError(f"--out {out}: exists and is not a directory")
     try:
-        report = export_c(table_set, out, args.precision)
+        report = export_c(table_set, out, args.precision, layout=args.layout)
     except ExportError as exc:
         raise UserError(f"{args.tables}: {exc}") from None
     except OSError as exc:
         raise UserError(f"--out {out}: cannot write ({exc.strerror or exc})") from None
-    print(f"table set {args.tables} (sha256 {table_set.sha256[:16]}...) -> {out} ({report.precision} storage)")
+    print(f"table set {args.tables} (sha256 {table_set.sha256[:16]}...) -> {out} ({report.precision} storage, "
+          f"{report.layout} layout)")  # fmt: skip
     print(f"{'controller':12s} {'n_theta':>7s} {'n_u':>3s} {'regions':>7s} {'nodes':>7s} {'tests':>5s} "
           f"{'bytes double':>12s} {'bytes float':>11s}")  # fmt: skip
     for c in report.controllers:

@@ -66,9 +66,10 @@ CFLAGS = ("-std=c99", "-O2", "-fPIC", "-shared", "-ffp-contract=off", "-fno-fast
 
 _INTS = ("n_theta", "n_u", "n_laws", "n_tree_hp", "n_nodes", "tree_depth", "n_lists", "n_hyperplanes", "n_regions",
          "len_center", "len_laws", "len_tree_hp", "len_nodes", "len_list_offsets", "len_list_regions",
-         "len_hyperplanes", "len_region_offsets", "len_region_rows", "len_region_law")  # fmt: skip
+         "len_hyperplanes", "len_region_offsets", "len_region_rows", "len_region_law", "len_list_rows")  # fmt: skip
 _POINTERS = ("center", "inv_scale", "theta_lo", "theta_hi", "laws", "tree_hp", "node_hp", "node_next", "list_offsets",
-             "list_regions", "list_masks", "hyperplanes", "region_offsets", "region_rows", "region_law")  # fmt: skip
+             "list_regions", "list_masks", "list_row_offsets", "list_rows", "hyperplanes", "region_offsets", "region_rows",
+             "region_law")  # fmt: skip
 """The int32 dimensions and lengths, and the arrays, of ``uqh_empc_controller`` in its field order."""
 
 
@@ -270,17 +271,20 @@ def _reset() -> None:
         _state.clear()
 
 
-def descriptor_dims(table: Any) -> dict[str, int]:
+def descriptor_dims(table: Any, resolved: bool = True) -> dict[str, int]:
     """The int32 dimensions and array lengths of a controller's ``uqh_empc_controller``, by field name.
 
     Parameters
     ----------
     table : ControllerTable
+    resolved : bool
+        Whether the descriptor carries the resolved list rows (``list_row_offsets``,
+        ``list_rows``: :meth:`ControllerTable.entry_row_refs`); ``len_list_rows`` is 0 without.
 
     Returns
     -------
     dict
-        ``n_theta``, ``n_u``, ..., ``len_region_law``: every int32 field, in the field order.
+        ``n_theta``, ``n_u``, ..., ``len_list_rows``: every int32 field, in the field order.
     """
     a = table.arrays
     dims = {
@@ -288,6 +292,7 @@ def descriptor_dims(table: Any) -> dict[str, int]:
         "n_nodes": a["node_hp"].shape[0], "tree_depth": int(a["tree_depth"][0]),
         "n_lists": a["list_offsets"].shape[0] - 1, "n_hyperplanes": a["hyperplanes"].shape[0],
         "n_regions": a["region_offsets"].shape[0] - 1, "len_center": table.n_theta, "len_nodes": a["node_hp"].shape[0],
+        "len_list_rows": int(table.entry_rows().sum()) if resolved else 0,
     }  # fmt: skip
     for name in ("laws", "tree_hp", "list_offsets", "list_regions", "hyperplanes", "region_offsets", "region_rows",
                  "region_law"):  # fmt: skip
@@ -305,7 +310,8 @@ class NativeEvaluator:
     """
 
     def __init__(self, table: Any, lib: ctypes.CDLL) -> None:
-        a = table.arrays
+        a = dict(table.arrays)
+        a["list_row_offsets"], a["list_rows"] = table.entry_row_refs()  # the resolved rows: the faster lists
         keep = {}
         for name in _POINTERS:
             # int64 offsets: exact in int32 (checked); the list masks stay uint32
@@ -414,7 +420,7 @@ def evaluator(table: Any) -> NativeEvaluator | None:
     a = table.arrays
     try:
         counts = np.diff(a["law_offsets"]).astype(object)
-        if int(np.prod(counts)) > 2**63 - 1 or max(a[name].size for name in _POINTERS) > 2**31 - 1:
+        if int(np.prod(counts)) > 2**63 - 1 or max([a[name].size for name in _POINTERS if name in a] + [int(table.entry_rows().sum())]) > 2**31 - 1:
             return None  # the law index does not fit the runtime's int64, or an index its int32
         return NativeEvaluator(table, lib)
     except (ValueError, TypeError, OverflowError):

@@ -336,6 +336,27 @@ class ControllerTable:
         local = np.arange(entry.size) - np.repeat(np.cumsum(n_rows) - n_rows, n_rows)
         return np.bincount(entry, weights=_tested(a["list_masks"][entry], local), minlength=n_rows.size).astype(np.int64)
 
+    def entry_row_refs(self) -> tuple[np.ndarray, np.ndarray]:
+        """Each list entry's tested rows resolved: the region rows its mask selects, in order.
+
+        Returns
+        -------
+        offsets : (C + 1,) int64 ndarray
+            Entry ``e`` tests ``refs[offsets[e]:offsets[e + 1]]``.
+        refs : (offsets[-1],) int64 ndarray
+            ``region_rows`` references (``+(h + 1)``: ``a_h . t <= b_h``; ``-(h + 1)``: the reverse).
+        """
+        a = self.arrays
+        ro = a["region_offsets"]
+        n_rows = (ro[1:] - ro[:-1])[a["list_regions"]]
+        entry = np.repeat(np.arange(n_rows.size), n_rows)
+        local = np.arange(entry.size) - np.repeat(np.cumsum(n_rows) - n_rows, n_rows)
+        keep = _tested(a["list_masks"][entry], local)
+        refs = a["region_rows"][ro[a["list_regions"]][entry] + local][keep].astype(np.int64)
+        offsets = np.zeros(n_rows.size + 1, dtype=np.int64)
+        np.cumsum(np.bincount(entry[keep], minlength=n_rows.size), out=offsets[1:])
+        return offsets, refs
+
     def entry_violation(self, e: int, t: np.ndarray) -> float:
         """Largest violation of the rows list entry ``e`` tests (its region's rows under its mask) at ``t``."""
         return float(self._worst_violation(np.array([e]), t[None, :])[0])

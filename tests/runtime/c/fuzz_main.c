@@ -129,7 +129,8 @@ static void targeted(const char *name, const uqh_empc_controller *c)
         if (f != SHIM_BOX_TOL && f != SHIM_LIST_TOL && f != SHIM_THETA_LO && f != SHIM_THETA_HI) {
             k = shim_clone_new(c);
             shim_clone_set_null(k, f);
-            probe(name, "a NULL array", k, c, ALL_BAD);
+            /* no resolved list rows is the compact layout: valid; every other NULL array is not */
+            probe(name, "a NULL array", k, c, f == SHIM_LIST_ROW_OFFSETS ? ALL_OK : ALL_BAD);
         }
     }
     set_real(name, c, SHIM_BOX_TOL, 0, zero / zero, ALL_BAD);
@@ -206,6 +207,13 @@ static void targeted(const char *name, const uqh_empc_controller *c)
         set_int(name, c, SHIM_LIST_OFFSETS, 1, 0, CHECK_BAD);                      /* an empty list */
     }
     set_int(name, c, SHIM_REGION_OFFSETS, 1, c->len_region_rows + 1, CHECK_BAD);
+    if (c->list_row_offsets != NULL && c->len_list_rows > 0) { /* the resolved rows */
+        set_int(name, c, SHIM_LIST_ROW_OFFSETS, 1, c->len_list_rows + 1, CHECK_BAD);
+        set_int(name, c, SHIM_LIST_ROWS, 0, 0, CHECK_BAD);
+        set_int(name, c, SHIM_LIST_ROWS, c->len_list_rows - 1, INT32_MIN, CHECK_BAD);
+        set_int(name, c, SHIM_LIST_ROWS, 0, c->n_hyperplanes + 1, CHECK_BAD);
+        set_int(name, c, SHIM_LIST_ROWS, c->len_list_rows - 1, -c->list_rows[c->len_list_rows - 1], CHECK_BAD);
+    }
     if (last_row >= 0) {
         set_int(name, c, SHIM_REGION_ROWS, last_row, 0, CHECK_BAD);
         set_int(name, c, SHIM_REGION_ROWS, last_row, INT32_MIN, CHECK_BAD);
