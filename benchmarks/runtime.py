@@ -19,9 +19,11 @@ Usage::
                                  [--markdown benchmarks/results/runtime.md]
 
 The C loop is compiled with ``cc -std=c99 -O2 -ffp-contract=off`` (the flags of the tests,
-as an embedded build would use) against the tables exported by ``uqh-empc export-c``.
-Timings are medians over repeats of loops over the sampled parameters; DAQP's internal time
-is the median of its ``info["solve_time"]``.
+as an embedded build would use) against the tables exported by ``uqh-empc export-c`` (default
+``--layout fast``). Timings are medians over repeats of loops over the sampled parameters; DAQP's
+internal time is the median of its ``info["solve_time"]``. Because the machine's speed drifts
+within minutes, the ratio of DAQP's internal solve to the C first move is also measured paired
+(C loop and DAQP pass in alternation, median of the per-round ratios: column "paired").
 """
 
 from __future__ import annotations
@@ -128,6 +130,9 @@ def bench_signatures(lib: ctypes.CDLL) -> ctypes.CDLL:
     lib.bench_loop.argtypes = [ctypes.c_void_p, ctypes.c_int, ctypes.c_void_p, ctypes.c_int, ctypes.POINTER(ctypes.c_double)]
     lib.bench_modes.restype = ctypes.c_double
     lib.bench_modes.argtypes = [ctypes.c_int, ctypes.c_void_p, ctypes.c_int]
+    lib.bench_sequence.restype = ctypes.c_double
+    lib.bench_sequence.argtypes = [ctypes.c_int, ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int, ctypes.c_int,
+                                   ctypes.POINTER(ctypes.c_double)]  # fmt: skip
     return lib
 
 
@@ -154,11 +159,10 @@ def _c_ns(lib, desc, theta: np.ndarray, reps: int, repeats: int) -> float:
     return statistics.median(times)
 
 
-def _daqp(qp, theta: np.ndarray, n_u: int):
-    """DAQP on the condensed QP: a Model set up once, updated per parameter.
-
-    Returns (median Python seconds per update+solve, median internal solve seconds, du0 (P, n_u)).
-    """
+def _daqp_pass(qp, theta: np.ndarray, n_u: int):
+    """DAQP on the condensed QP: a Model set up once, updated per parameter. Returns ``one_pass()``,
+    which solves every parameter once and returns (Python seconds per update+solve, the internal solve
+    seconds of each parameter, du0 (P, n_u))."""
     import daqp
 
     H = np.array(qp.H, dtype=np.float64, order="C")
@@ -173,10 +177,10 @@ def _daqp(qp, theta: np.ndarray, n_u: int):
     model.setup(H, f0 + F @ theta[0], G, w + S @ theta[0], blower, sense)
     fs = [np.ascontiguousarray(f0 + F @ th) for th in theta]
     bs = [np.ascontiguousarray(w + S @ th) for th in theta]
-    du0 = np.full((theta.shape[0], n_u), np.nan)
-    internal = []
-    py = []
-    for _ in range(3):
+
+    def one_pass():
+        du0 = np.full((theta.shape[0], n_u), np.nan)
+        internal = []
         t0 = time.perf_counter()
         for p in range(theta.shape[0]):
             model.update(f=fs[p], bupper=bs[p])
@@ -184,22 +188,81 @@ def _daqp(qp, theta: np.ndarray, n_u: int):
             if flag > 0:
                 du0[p] = x[:n_u]
             internal.append(info["solve_time"])
-        py.append((time.perf_counter() - t0) / theta.shape[0])
+        return (time.perf_counter() - t0) / theta.shape[0], internal, du0
+
+    return one_pass
+
+
+def _daqp(qp, theta: np.ndarray, n_u: int):
+    """Returns (median Python seconds per update+solve, median internal solve seconds, du0 (P, n_u))
+    over three passes of :func:`_daqp_pass`."""
+    one_pass = _daqp_pass(qp, theta, n_u)
+    py, internal = [], []
+    for _ in range(3):
+        seconds, times, du0 = one_pass()
+        py.append(seconds)
+        internal.extend(times)
     return statistics.median(py), statistics.median(internal), du0
 
 
-def _controller_step(table_set, repeats: int) -> dict | None:
-    """Median seconds of one ``Controller.step`` (attitude + altitude) on the measurements of a
-    closed-loop run (scenario S4, the explicit controller), native and numpy paths."""
+def _paired_daqp_ratio(lib, desc, qp, theta: np.ndarray, n_u: int, c_reps: int, rounds: int) -> float:
+    """DAQP's median internal solve time over the C first move, measured in alternation: in each round
+    one C loop over the parameters, then one DAQP pass over them; the median of the per-round ratios.
+    The machine's speed drifts within minutes (BENCHMARKS.md s.3), so the two times of a ratio are
+    taken seconds apart, not at the two ends of a controller's measurements."""
+    one_pass = _daqp_pass(qp, theta, n_u)
+    ratios = []
+    for _ in range(rounds):
+        c_ns = _c_ns(lib, desc, theta, c_reps, 1)
+        _, internal, _ = one_pass()
+        ratios.append(1e9 * statistics.median(internal) / c_ns)
+    return statistics.median(ratios)
+
+
+def _closed_loop_log(table_set):
+    """The log of a closed-loop run (scenario S4, the explicit controller), or None when the set
+    does not hold every mode."""
     cfg = table_set.config
     complete = all((loop, j) in table_set.controllers for loop in ("attitude", "altitude")
                    for j in range(1, cfg.loop(loop).n_modes + 1))  # fmt: skip
     if not complete:
         return None
-    from uqh_empc.runtime import Controller, Measurement, load_tables
     from uqh_empc.sim import simulate
 
-    log = simulate("S4", "explicit", tables=table_set, seed=0).log
+    return simulate("S4", "explicit", tables=table_set, seed=0).log
+
+
+def _closed_loop_c(lib, table_set, log, reps: int, repeats: int) -> dict | None:
+    """Per loop: mean ns of one C first move over the run's parameters in tick order, each with the
+    controller of its tick's mode (clipped to the box as ``Controller`` does), and the ticks per mode."""
+    if log is None:
+        return None
+    out = {}
+    for code, (loop, theta_all, modes) in enumerate((("attitude", log.theta_att, log.mode_att),
+                                                     ("altitude", log.theta_alt, log.mode_alt))):  # fmt: skip
+        keep = np.all(np.isfinite(theta_all), axis=1) & (modes >= 1)
+        theta, modes = theta_all[keep].copy(), modes[keep].astype(np.int32)
+        for j in np.unique(modes):
+            a = table_set.controller(loop, int(j)).arrays
+            theta[modes == j] = np.clip(theta[modes == j], a["theta_lo"], a["theta_hi"])
+        theta = np.ascontiguousarray(theta)
+        checksum = ctypes.c_double()
+        times = [lib.bench_sequence(code, modes.size, modes.ctypes.data, theta.ctypes.data, theta.shape[1], reps,
+                                    ctypes.byref(checksum)) for _ in range(repeats)]  # fmt: skip
+        if min(times) < 0:
+            raise RuntimeError(f"an evaluation failed in the closed-loop C sequence ({loop})")
+        out[loop] = {"ns": statistics.median(times), "ticks": int(modes.size),
+                     "ticks_per_mode": {int(j): int(np.sum(modes == j)) for j in np.unique(modes)}}  # fmt: skip
+    return out
+
+
+def _controller_step(table_set, log, repeats: int) -> dict | None:
+    """Median seconds of one ``Controller.step`` (attitude + altitude) on the measurements of the
+    closed-loop run ``log`` (:func:`_closed_loop_log`), native and numpy paths."""
+    if log is None:
+        return None
+    from uqh_empc.runtime import Controller, Measurement, load_tables
+
     meas = []
     for row in log.measurement:
         sonar = None if np.isnan(row[7]) else float(row[7])
@@ -285,6 +348,8 @@ def run(args) -> dict:
             daqp_py, daqp_internal, daqp_du0 = _daqp(qp, theta, table.n_u)
             r["daqp_python_us"] = 1e6 * daqp_py
             r["daqp_internal_us"] = 1e6 * daqp_internal
+            r["daqp_internal_over_c_paired"] = _paired_daqp_ratio(lib, desc, qp, theta, table.n_u, max(1, args.c_reps // 4),
+                                                                  args.repeats)  # fmt: skip
             table_du0 = table.evaluate(theta).du0
             r["max_diff_daqp"] = float(np.nanmax(np.abs(daqp_du0 - table_du0)))
             r["max_diff_osqp"] = float(np.max(np.abs(osqp_du0 - table_du0[: len(checked)])))
@@ -300,9 +365,11 @@ def run(args) -> dict:
         rates = rng.uniform(-0.05, 0.05, size=(args.points, 2))
         mode_ns = statistics.median(lib.bench_modes(args.points, np.ascontiguousarray(rates).ctypes.data, args.c_reps)
                                     for _ in range(args.repeats))  # fmt: skip
+        log = _closed_loop_log(table_set)
+        closed_loop = _closed_loop_c(lib, table_set, log, max(1, args.c_reps // 20), args.repeats)
     finally:
         shutil.rmtree(work, ignore_errors=True)
-    step = _controller_step(table_set, max(1, args.repeats // 3))
+    step = _controller_step(table_set, log, max(1, args.repeats // 3))
     return {
         "tables": str(args.tables),
         "sha256": table_set.sha256,
@@ -314,6 +381,7 @@ def run(args) -> dict:
         "controllers": rows,
         "mode_selection_ns": mode_ns,
         "controller_step": step,
+        "closed_loop_c": closed_loop,
     }
 
 
@@ -355,20 +423,27 @@ def markdown(result: dict, summary: dict) -> str:
         f"{result['machine']['cpus']} CPUs, load average at the end {', '.join(f'{x:.1f}' for x in result['machine']['load_average'] or [])})",
         "",
         "| controller | C ns | C ns worst sampled (tests) | C ns bound (tests) | Python native us | Python numpy us | "
-        "batch M/s (C) | batch M/s (C, 1 thread) | batch M/s (numpy) | OSQP us | DAQP Python us | DAQP internal us | bytes double | bytes float |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "batch M/s (C) | batch M/s (C, 1 thread) | batch M/s (numpy) | OSQP us | DAQP Python us | DAQP internal us | "
+        "DAQP internal / C, paired | bytes double | bytes float |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in result["controllers"]:
         lines.append(
             f"| {r['controller']} | {r['c_ns']:.1f} | {r['c_ns_worst_sampled']:.1f} ({r['tests_worst_sampled']}) | "
             f"{r['c_ns_worst_bound']:.1f} ({r['tests_bound']}) | {r['py_native_us']:.2f} | {r['py_numpy_us']:.1f} | "
             f"{r['batch_per_s'] / 1e6:.2f} | {r['batch_1t_per_s'] / 1e6:.2f} | {r['numpy_batch_per_s'] / 1e6:.3f} | {r['osqp_us']:.0f} | {r['daqp_python_us']:.2f} | {r['daqp_internal_us']:.2f} | "
-            f"{r['bytes_double']} | {r['bytes_float']} |"
+            f"{r['daqp_internal_over_c_paired']:.1f}x | {r['bytes_double']} | {r['bytes_float']} |"
         )
     total_d = sum(r["bytes_double"] for r in result["controllers"])
     total_f = sum(r["bytes_float"] for r in result["controllers"])
     lines += ["", f"Exported C data of the set: {total_d} bytes in double storage, {total_f} bytes in float storage.",
               f"C mode selection (attitude + altitude): {result['mode_selection_ns']:.1f} ns.", ""]  # fmt: skip
+    closed = result.get("closed_loop_c")
+    if closed:
+        lines.append("C first move along the closed loop (S4, the ticks in order, each with its mode's controller; "
+                     "the tables warm in cache, as on a core that runs only the controller): "
+                     + ", ".join(f"{loop} {v['ns']:.1f} ns ({v['ticks']} ticks, per mode {v['ticks_per_mode']})"
+                                 for loop, v in closed.items()) + ".")  # fmt: skip
     step = result["controller_step"]
     if step:
         lines.append(f"`Controller.step` (estimator, switching, both loops, mixer; {step['ticks']} ticks of S4): "
@@ -384,7 +459,8 @@ def markdown(result: dict, summary: dict) -> str:
     goal_rows = [
         ("C first move <= 0.2 us (median over modes)", lambda s: f"{s['median']['c_ns']:.1f} ns ({s['ratios']['c_ns_vs_goal_200ns']:.2f} of the goal)"),
         ("C worst case over the half-plane tests (sampled / bound)", lambda s: f"{s['median']['c_ns_worst_sampled_max']:.1f} / {s['median']['c_ns_worst_bound_max']:.1f} ns"),
-        ("C >= 7x faster than DAQP's internal solve", lambda s: f"{s['ratios']['daqp_internal_over_c']:.0f}x"),
+        ("C >= 7x faster than DAQP's internal solve (ratio of the medians; median of the paired per-mode ratios)",
+         lambda s: f"{s['ratios']['daqp_internal_over_c']:.1f}x; {s['median']['daqp_internal_over_c_paired']:.1f}x paired"),
         ("Python single call <= 3 us (native)", lambda s: f"{s['median']['py_native_us']:.2f} us ({s['ratios']['py_native_us_vs_goal_3us']:.2f} of the goal)"),
         ("Python single >= 3x faster than DAQP from Python", lambda s: f"{s['ratios']['daqp_python_over_py_native']:.1f}x (numpy path {s['ratios']['daqp_python_over_py_numpy']:.2f}x)"),
         (f"batch >= 2e6 first moves/s (C, {result['batch_threads']} threads)", lambda s: f"{s['median']['batch_per_s'] / 1e6:.2f} M/s ({s['ratios']['batch_vs_goal_2e6']:.2f} of the goal)"),

@@ -79,3 +79,45 @@ double bench_modes(int n_points, const double *rates, int reps)
     (void)sink;
     return (stop - start) / ((double)reps * (double)n_points);
 }
+
+/* The first moves of a closed-loop run in tick order, each with the controller of its mode
+ * (loop 0 attitude, 1 altitude; modes[p] 1-based), `reps` times: the mean nanoseconds per
+ * evaluation (negative if one failed or a mode has no controller). The tables stay warm in the
+ * caches, as on a core that runs only the controller. */
+double bench_sequence(int loop, int n_points, const int *modes, const double *theta, int n_theta, int reps,
+                      double *checksum)
+{
+    uqh_empc_real *t = (uqh_empc_real *)malloc(sizeof(uqh_empc_real) * (size_t)n_points * (size_t)n_theta);
+    const uqh_empc_controller **cs =
+        (const uqh_empc_controller **)malloc(sizeof(*cs) * (size_t)(n_points > 0 ? n_points : 1));
+    uqh_empc_real du0[UQH_EMPC_MAX_OUTPUTS];
+    volatile double sink = 0.0;
+    double start, stop, acc = 0.0;
+    int p, r, i, failed = 0;
+    if (t == NULL || cs == NULL) {
+        free(t);
+        free(cs);
+        return -1.0;
+    }
+    for (i = 0; i < n_points * n_theta; ++i) {
+        t[i] = (uqh_empc_real)theta[i];
+    }
+    for (p = 0; p < n_points; ++p) {
+        cs[p] = bench_controller(loop, modes[p]);
+        failed |= cs[p] == NULL;
+    }
+    start = now_ns();
+    for (r = 0; r < reps && !failed; ++r) {
+        for (p = 0; p < n_points; ++p) {
+            const int k = uqh_empc_evaluate(cs[p], t + (size_t)p * (size_t)n_theta, du0, NULL, NULL);
+            failed |= k != UQH_EMPC_STATUS_OK;
+            acc += (double)du0[0];
+        }
+    }
+    stop = now_ns();
+    sink = acc;
+    *checksum = sink;
+    free(t);
+    free(cs);
+    return failed ? -1.0 : (stop - start) / ((double)reps * (double)n_points);
+}
