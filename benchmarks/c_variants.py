@@ -16,9 +16,11 @@ Usage::
 A variant is a path to a ``uqh_empc.c`` (the header of ``runtime/`` is used), or ``REV:``, a git
 revision whose ``runtime/uqh_empc.c`` and ``runtime/uqh_empc.h`` are taken (``HEAD:``,
 ``bf1b91c:``), optionally followed by ``@fast`` or ``@compact``: the layout of the exported tables
-(``uqh-empc export-c --layout``; default fast). The tables are exported by the installed package, so
-a revision whose descriptor differs from the current one (runtime 4.x before 5.0) does not build
-with them. The first variant is the reference of the ratios. The libraries are compiled with
+(``uqh-empc export-c --layout``; default fast). The tables are exported by the installed package,
+except for a revision whose header differs from the current one: its tables are exported by that
+revision's own ``export_c`` (its ``src/`` taken with ``git archive``; default layout unless one is
+given), so that a descriptor of another runtime version (4.x before 5.0) builds. The first variant
+is the reference of the ratios. The libraries are compiled with
 the flags of ``benchmarks/runtime.py`` (``-std=c99 -O2 -ffp-contract=off``) and time
 ``bench_loop`` of ``benchmarks/runtime_bench.c``: the mean nanoseconds of one
 ``uqh_empc_evaluate`` over uniform samples of each controller's box. The last column tells
@@ -84,6 +86,22 @@ def _variant_sources(spec: str) -> tuple[str, str]:
     return path.read_text(), (RUNTIME / "uqh_empc.h").read_text()
 
 
+def _export_at_revision(rev: str, tables_dir, out: Path, layout: str | None, work: Path) -> None:
+    """Export ``tables_dir`` with the ``export_c`` of git revision ``rev`` (its ``src/`` unpacked into
+    ``work``), in double storage and, if given, ``layout``."""
+    src = work / f"src-{hashlib.sha256(rev.encode()).hexdigest()[:8]}"
+    if not src.exists():
+        src.mkdir()
+        archive = subprocess.run(["git", "-C", str(ROOT), "archive", rev, "src"], check=True, capture_output=True).stdout
+        subprocess.run(["tar", "-x", "-C", str(src)], input=archive, check=True)
+    args = "" if layout is None else f", layout={layout!r}"
+    code = (f"import sys; sys.path.insert(0, {str(src / 'src')!r}); from uqh_empc.export_c import export_c; "
+            f"from uqh_empc.runtime import load_tables; export_c(load_tables({str(tables_dir)!r}), {str(out)!r}, 'double'{args})")  # fmt: skip
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    if done.returncode != 0:
+        raise SystemExit(f"exporting the tables with the exporter of {rev!r} failed:\n{done.stderr}")
+
+
 def _compile(cc: str, args: list[str]) -> None:
     done = subprocess.run([cc, *args], capture_output=True, text=True)
     if done.returncode != 0:
@@ -99,14 +117,19 @@ def _build(variants: list[str], tables, work: Path) -> list[ctypes.CDLL]:
         raise SystemExit("benchmarks/c_variants.py needs a C compiler (cc)")
     objects: dict[str, list[str]] = {}
     libs = []
+    spec_of = list(variants)
+    current = (RUNTIME / "uqh_empc.h").read_text()
     for i, spec in enumerate(variants):
         spec, layout = _split_layout(spec)
-        exported = work / f"tables-{layout}"
-        if not exported.exists():
-            export_c(tables, exported, "double", layout=layout)
-        table_sources = sorted(exported.glob("uqh_empc_*.c"))
         source, header = _variant_sources(spec)
         key = hashlib.sha256(header.encode()).hexdigest()[:12] + "-" + layout
+        exported = work / f"tables-{key}"
+        if not exported.exists():
+            if header == current:
+                export_c(tables, exported, "double", layout=layout)
+            else:  # another runtime version: its own exporter writes its descriptors
+                _export_at_revision(spec[:-1], tables.path, exported, layout if "@" in spec_of[i] else None, work)
+        table_sources = sorted(exported.glob("uqh_empc_*.c"))
         include = work / f"include-{key}"
         if key not in objects:
             include.mkdir()

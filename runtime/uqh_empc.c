@@ -158,7 +158,9 @@ static int32_t uqh_empc_lowest_bit(uint32_t m)
 /* v = a . t - b (or b - a . t) of the row reference ref (+-(h+1): hyperplane h, as in
  * region_rows) at t, in the contract's order. Returns 0 for an invalid reference (v not
  * written), else 1. */
-static int uqh_empc_row_value(const uqh_empc_controller *c, int32_t ref, const uqh_empc_real *t, uqh_empc_real *v)
+/* inline: called from pass 1 (both layouts) and pass 2; a call per row cost ~5 % of the instructions */
+static inline int uqh_empc_row_value(const uqh_empc_controller *c, int32_t ref, const uqh_empc_real *t,
+                                     uqh_empc_real *v)
 {
     const int32_t n = c->n_theta;
     const uqh_empc_store *a;
@@ -277,16 +279,16 @@ static int32_t uqh_empc_pick(const uqh_empc_controller *c, int32_t g, const uqh_
     for (e = lo; e < hi; ++e) { /* pass 1 */
         const int32_t r = c->list_regions[e];
         int held = -1;
-        if (r >= 0 && r < c->n_regions) {
-            if (c->list_row_offsets != NULL) {
-                int32_t q, end;
-                held = uqh_empc_span(c->list_row_offsets, e, c->len_list_rows, &q, &end) ? 1 : -1;
-                for (; held > 0 && q < end; ++q) { /* the resolved rows: one run of references */
-                    uqh_empc_real v;
-                    held = !uqh_empc_row_value(c, c->list_rows[q], t, &v) ? -1 : (v <= c->list_tol);
-                }
-            } else if (uqh_empc_entry_start(c, e, &it)) {
+        if (c->list_row_offsets == NULL) { /* the region's rows under the mask (rows_start checks r) */
+            if (uqh_empc_rows_start(c, r, uqh_empc_entry_mask(c, e), &it)) {
                 held = uqh_empc_holds(c, &it, t);
+            }
+        } else if (r >= 0 && r < c->n_regions) {
+            int32_t q, end;
+            held = uqh_empc_span(c->list_row_offsets, e, c->len_list_rows, &q, &end) ? 1 : -1;
+            for (; held > 0 && q < end; ++q) { /* the resolved rows: one run of references */
+                uqh_empc_real v;
+                held = !uqh_empc_row_value(c, c->list_rows[q], t, &v) ? -1 : (v <= c->list_tol);
             }
         }
         if (held != 0) {
