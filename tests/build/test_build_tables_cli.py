@@ -6,6 +6,7 @@ a kill in the middle of a build, and one-line errors (exit 2) on bad input.
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -209,6 +210,15 @@ def test_info_prints_the_table_and_refuses_a_missing_set(small_set, tmp_path):
     assert "attitude-1" in result.stdout and result.stdout.strip().splitlines()[-1].startswith("total")
     one_line_error(run("info", "--tables", str(tmp_path / "nowhere")), "nowhere")
     assert "mean" in result.stdout.splitlines()[1]  # the sampled tests per query of each controller
+    # --json: the fast layout's resolved list rows, as export-c adds them
+    from uqh_empc.export_c import resolved_bytes
+    from uqh_empc.runtime import load_tables
+
+    data = json.loads(run("info", "--tables", str(out), "--json").stdout)
+    tables = load_tables(out)
+    for row in data["controllers"]:
+        loop, mode = row["controller"].split("-")
+        assert row["resolved_rows_bytes"] == resolved_bytes(tables.controller(loop, int(mode))) > 0
 
 
 def test_info_stops_quietly_when_its_reader_leaves(small_set):

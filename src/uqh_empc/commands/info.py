@@ -18,6 +18,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 def rows(table_set) -> list[dict]:
     """One summary dict per controller (the columns of the info table)."""
+    from uqh_empc.export_c import resolved_bytes
     from uqh_empc.runtime.tables import embedded_bytes
 
     log = {}
@@ -45,6 +46,7 @@ def rows(table_set) -> list[dict]:
             "file_bytes": entry["bytes"],
             "embedded_bytes_double": embedded_bytes(table, "double"),
             "embedded_bytes_float": embedded_bytes(table, "float"),
+            "resolved_rows_bytes": resolved_bytes(table),  # added by export-c --layout fast (the default)
             "build_seconds": log.get(name, {}).get("timings", {}).get("total"),
         })  # fmt: skip
     return out
@@ -54,7 +56,7 @@ def print_summary(table_set, stream: TextIO) -> None:
     """The human table of :func:`rows`, with a total line."""
     data = rows(table_set)
     header = (f"{'controller':12s} {'regions':>8s} {'laws':>14s} {'nodes':>8s} {'depth':>5s} {'list':>4s} "
-              f"{'tests':>6s} {'mean':>6s} {'C double':>10s} {'C float':>9s} {'build s':>8s}")  # fmt: skip
+              f"{'tests':>6s} {'mean':>6s} {'C double':>10s} {'C float':>9s} {'+fast':>9s} {'build s':>8s}")  # fmt: skip
     print(header, file=stream)
     for r in data:
         build = "-" if r["build_seconds"] is None else f"{r['build_seconds']:.1f}"
@@ -62,14 +64,14 @@ def print_summary(table_set, stream: TextIO) -> None:
         print(
             f"{r['controller']:12s} {r['regions']:8d} {'/'.join(map(str, r['laws'])):>14s} "
             f"{r['tree_nodes']:8d} {r['depth_max']:5d} {r['list_length_max']:4d} {r['worst_case_tests']:6d} {mean:>6s} "
-            f"{r['embedded_bytes_double']:10d} {r['embedded_bytes_float']:9d} {build:>8s}",
+            f"{r['embedded_bytes_double']:10d} {r['embedded_bytes_float']:9d} {r['resolved_rows_bytes']:9d} {build:>8s}",
             file=stream,
         )
     total_build = sum(r["build_seconds"] or 0.0 for r in data)
     print(
         f"{'total':12s} {sum(r['regions'] for r in data):8d} {'':>14s} {sum(r['tree_nodes'] for r in data):8d} {'':>25s} "
         f"{sum(r['embedded_bytes_double'] for r in data):10d} {sum(r['embedded_bytes_float'] for r in data):9d} "
-        f"{total_build:8.1f}",
+        f"{sum(r['resolved_rows_bytes'] for r in data):9d} {total_build:8.1f}",
         file=stream,
     )
 
