@@ -157,8 +157,8 @@ static int32_t uqh_empc_lowest_bit(uint32_t m)
 
 /* v = a . t - b (or b - a . t) of the row reference ref (+-(h+1): hyperplane h, as in
  * region_rows) at t, in the contract's order. Returns 0 for an invalid reference (v not
- * written), else 1. */
-/* inline: called from pass 1 (both layouts) and pass 2; a call per row cost ~5 % of the instructions */
+ * written), else 1. Inline: called per row from pass 1 (both layouts) and pass 2, where a call
+ * cost about 5 % of a first move's instructions. */
 static inline int uqh_empc_row_value(const uqh_empc_controller *c, int32_t ref, const uqh_empc_real *t,
                                      uqh_empc_real *v)
 {

@@ -40,8 +40,8 @@ extern "C" {
 
 /* 5.0: resolved list rows (export-c --layout fast, the default): the descriptor gains len_list_rows,
  * list_row_offsets and list_rows, each list entry's tested rows in order, so that pass 1 reads an
- * entry's row references in one run instead of its region's offsets, rows and mask (about 15 %
- * faster on the coupled attitude modes); NULL (--layout compact): as 4.2. The same results.
+ * entry's row references in one run instead of its region's offsets, rows and mask (6-18 %
+ * faster on the seed set's attitude modes); NULL (--layout compact): as 4.2. The same results.
  * 4.2: the dot products' first 16 terms are written out instead of a counted loop (the same
  * sums in the same order: the same results as 4.1).
  * 4.1: the tree walk forms a node's and its children's dot products together, then takes the

@@ -355,7 +355,8 @@ def _set_files(table_set: TableSet, infos: list[ControllerExport], precision: st
     cfg = table_set.config
     n_att, n_alt = cfg.attitude.n_modes, cfg.altitude.n_modes
     present = {(i.loop, i.mode) for i in infos}
-    header = _banner("uqh_empc_tables.h - every controller of the table set and the switching data.", table_set, precision, layout)
+    header = _banner("uqh_empc_tables.h - every controller of the table set and the switching data.", table_set,
+                     precision, layout)  # fmt: skip
     header += "#ifndef UQH_EMPC_TABLES_H\n#define UQH_EMPC_TABLES_H\n\n#include \"uqh_empc.h\"\n"
     for i in infos:
         header += f'#include "{i.symbol}.h"\n'
@@ -390,7 +391,8 @@ def _set_files(table_set: TableSet, infos: list[ControllerExport], precision: st
         return f"const uqh_empc_controller *const uqh_empc_{loop}[{count}] = {{{', '.join(items)}}};\n"
 
     switching, _ = _switching(table_set)
-    body = _banner("uqh_empc_tables.c - controller tables by mode and the switching data.", table_set, precision, layout)
+    body = _banner("uqh_empc_tables.c - controller tables by mode and the switching data.", table_set, precision,
+                   layout)  # fmt: skip
     body += '#include "uqh_empc_tables.h"\n\n'
     body += table_of("attitude", n_att) + table_of("altitude", n_alt) + "\n" + switching
     return header, body
@@ -536,7 +538,7 @@ def export_c(table_set: TableSet, out: str | Path, precision: str = "double", se
     layout : {"fast", "compact"}
         ``"fast"`` (default) writes every list entry's tested rows resolved (``list_rows``: 4
         bytes per tested row of every list entry, about twice the data of the coupled attitude
-        modes, and about 15 % faster point location); ``"compact"`` leaves them out (NULL: the
+        modes, for 6-18 % faster first moves on the seed set); ``"compact"`` leaves them out (NULL: the
         evaluator walks the region's rows under the entry's mask). Same results either way.
 
     Returns

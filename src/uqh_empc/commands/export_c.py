@@ -21,8 +21,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
         "--layout",
         default="fast",
         choices=("fast", "compact"),
-        help="fast (default): every list entry's tested rows resolved, about 15 %% faster point location for "
-        "about twice the data of the coupled attitude modes; compact: without them (same results)",
+        help="fast (default): every list entry's tested rows resolved, 6-18 %% faster first moves on the seed set "
+        "for about twice the data of the coupled attitude modes; compact: without them (same results)",
     )
     parser.add_argument(
         "--with-runtime", action="store_true",

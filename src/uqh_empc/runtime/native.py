@@ -68,8 +68,8 @@ _INTS = ("n_theta", "n_u", "n_laws", "n_tree_hp", "n_nodes", "tree_depth", "n_li
          "len_center", "len_laws", "len_tree_hp", "len_nodes", "len_list_offsets", "len_list_regions",
          "len_hyperplanes", "len_region_offsets", "len_region_rows", "len_region_law", "len_list_rows")  # fmt: skip
 _POINTERS = ("center", "inv_scale", "theta_lo", "theta_hi", "laws", "tree_hp", "node_hp", "node_next", "list_offsets",
-             "list_regions", "list_masks", "list_row_offsets", "list_rows", "hyperplanes", "region_offsets", "region_rows",
-             "region_law")  # fmt: skip
+             "list_regions", "list_masks", "list_row_offsets", "list_rows", "hyperplanes", "region_offsets",
+             "region_rows", "region_law")  # fmt: skip
 """The int32 dimensions and lengths, and the arrays, of ``uqh_empc_controller`` in its field order."""
 
 
@@ -420,7 +420,8 @@ def evaluator(table: Any) -> NativeEvaluator | None:
     a = table.arrays
     try:
         counts = np.diff(a["law_offsets"]).astype(object)
-        if int(np.prod(counts)) > 2**63 - 1 or max([a[name].size for name in _POINTERS if name in a] + [int(table.entry_rows().sum())]) > 2**31 - 1:
+        largest = max([a[name].size for name in _POINTERS if name in a] + [int(table.entry_rows().sum())])
+        if int(np.prod(counts)) > 2**63 - 1 or largest > 2**31 - 1:
             return None  # the law index does not fit the runtime's int64, or an index its int32
         return NativeEvaluator(table, lib)
     except (ValueError, TypeError, OverflowError):
