@@ -267,11 +267,11 @@ def _controller_files(table_set: TableSet, table: ControllerTable, precision: st
     counts = np.diff(a["law_offsets"])
     if int(np.prod(counts.astype(object))) > _INT64_MAX:
         raise ExportError(f"{loop}-{mode}: the law index (product of the law counts) does not fit int64")
-    dims = descriptor_dims(table, resolved)
+    dims = descriptor_dims(table, a["list_rows"].size if resolved else 0)
     worst = worst_case_tests(table)
     # the evaluator's arrays (embedded_bytes), the box theta_lo, theta_hi (for uqh_empc_clip) and
     # in the fast layout the resolved list rows
-    extra = resolved_bytes(table) if resolved else 0
+    extra = 4 * (a["list_row_offsets"].size + a["list_rows"].size) if resolved else 0  # = resolved_bytes(table)
     bytes_d = embedded_bytes(table, "double") + 2 * n * 8 + extra
     bytes_f = embedded_bytes(table, "float") + 2 * n * 4 + extra
 

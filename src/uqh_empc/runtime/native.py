@@ -271,15 +271,15 @@ def _reset() -> None:
         _state.clear()
 
 
-def descriptor_dims(table: Any, resolved: bool = True) -> dict[str, int]:
+def descriptor_dims(table: Any, len_list_rows: int) -> dict[str, int]:
     """The int32 dimensions and array lengths of a controller's ``uqh_empc_controller``, by field name.
 
     Parameters
     ----------
     table : ControllerTable
-    resolved : bool
-        Whether the descriptor carries the resolved list rows (``list_row_offsets``,
-        ``list_rows``: :meth:`ControllerTable.entry_row_refs`); ``len_list_rows`` is 0 without.
+    len_list_rows : int
+        Entries of the resolved list rows (``list_rows``: :meth:`ControllerTable.entry_row_refs`),
+        0 for a descriptor without them (the compact layout).
 
     Returns
     -------
@@ -292,7 +292,7 @@ def descriptor_dims(table: Any, resolved: bool = True) -> dict[str, int]:
         "n_nodes": a["node_hp"].shape[0], "tree_depth": int(a["tree_depth"][0]),
         "n_lists": a["list_offsets"].shape[0] - 1, "n_hyperplanes": a["hyperplanes"].shape[0],
         "n_regions": a["region_offsets"].shape[0] - 1, "len_center": table.n_theta, "len_nodes": a["node_hp"].shape[0],
-        "len_list_rows": int(table.entry_rows().sum()) if resolved else 0,
+        "len_list_rows": len_list_rows,
     }  # fmt: skip
     for name in ("laws", "tree_hp", "list_offsets", "list_regions", "hyperplanes", "region_offsets", "region_rows",
                  "region_law"):  # fmt: skip
@@ -309,16 +309,18 @@ class NativeEvaluator:
     lib : ctypes library from :func:`_library`
     """
 
-    def __init__(self, table: Any, lib: ctypes.CDLL) -> None:
+    def __init__(self, table: Any, lib: ctypes.CDLL, resolved: tuple[np.ndarray, np.ndarray] | None = None) -> None:
         a = dict(table.arrays)
-        a["list_row_offsets"], a["list_rows"] = table.entry_row_refs()  # the resolved rows: the faster lists
+        # the resolved list rows (the faster lists): (offsets, refs) of ControllerTable.entry_row_refs
+        a["list_row_offsets"], a["list_rows"] = table.entry_row_refs() if resolved is None else resolved
         keep = {}
         for name in _POINTERS:
             # int64 offsets: exact in int32 (checked); the list masks stay uint32
             dtype = {"f": np.float64, "u": np.uint32}.get(a[name].dtype.kind, np.int32)
             arr = np.ascontiguousarray(a[name], dtype=dtype)
             keep[name] = arr if arr.size else np.zeros(1, dtype=dtype)
-        d = _Controller(**descriptor_dims(table), box_tol=table.box_tolerance, list_tol=table.list_tolerance)
+        d = _Controller(**descriptor_dims(table, a["list_rows"].size), box_tol=table.box_tolerance,
+                        list_tol=table.list_tolerance)  # fmt: skip
         for name, arr in keep.items():
             setattr(d, name, arr.ctypes.data)
         d.law_offsets[: table.n_u + 1] = [int(v) for v in a["law_offsets"]]
@@ -420,9 +422,10 @@ def evaluator(table: Any) -> NativeEvaluator | None:
     a = table.arrays
     try:
         counts = np.diff(a["law_offsets"]).astype(object)
-        largest = max([a[name].size for name in _POINTERS if name in a] + [int(table.entry_rows().sum())])
+        resolved = table.entry_row_refs()
+        largest = max([a[name].size for name in _POINTERS if name in a] + [resolved[1].size])
         if int(np.prod(counts)) > 2**63 - 1 or largest > 2**31 - 1:
             return None  # the law index does not fit the runtime's int64, or an index its int32
-        return NativeEvaluator(table, lib)
+        return NativeEvaluator(table, lib, resolved)
     except (ValueError, TypeError, OverflowError):
         return None

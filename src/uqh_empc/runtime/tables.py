@@ -327,14 +327,20 @@ class ControllerTable:
         rows = self._signed_rows[lo:hi]
         return float(np.max(rows[:, :-1] @ t - rows[:, -1], initial=-np.inf))
 
-    def entry_rows(self) -> np.ndarray:
-        """Number of rows each list entry tests (its region's rows under its mask), shape (C,) int64."""
+    def _entry_row_slots(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Every row of every list entry's region: (entry, index into ``region_rows``, tested under
+        the entry's mask), each of shape (sum of the entries' region row counts,)."""
         a = self.arrays
         ro = a["region_offsets"]
         n_rows = (ro[1:] - ro[:-1])[a["list_regions"]]
         entry = np.repeat(np.arange(n_rows.size), n_rows)
         local = np.arange(entry.size) - np.repeat(np.cumsum(n_rows) - n_rows, n_rows)
-        return np.bincount(entry, weights=_tested(a["list_masks"][entry], local), minlength=n_rows.size).astype(np.int64)
+        return entry, ro[a["list_regions"]][entry] + local, _tested(a["list_masks"][entry], local)
+
+    def entry_rows(self) -> np.ndarray:
+        """Number of rows each list entry tests (its region's rows under its mask), shape (C,) int64."""
+        entry, _, tested = self._entry_row_slots()
+        return np.bincount(entry[tested], minlength=self.arrays["list_regions"].size).astype(np.int64)
 
     def entry_row_refs(self) -> tuple[np.ndarray, np.ndarray]:
         """Each list entry's tested rows resolved: the region rows its mask selects, in order.
@@ -346,16 +352,10 @@ class ControllerTable:
         refs : (offsets[-1],) int64 ndarray
             ``region_rows`` references (``+(h + 1)``: ``a_h . t <= b_h``; ``-(h + 1)``: the reverse).
         """
-        a = self.arrays
-        ro = a["region_offsets"]
-        n_rows = (ro[1:] - ro[:-1])[a["list_regions"]]
-        entry = np.repeat(np.arange(n_rows.size), n_rows)
-        local = np.arange(entry.size) - np.repeat(np.cumsum(n_rows) - n_rows, n_rows)
-        keep = _tested(a["list_masks"][entry], local)
-        refs = a["region_rows"][ro[a["list_regions"]][entry] + local][keep].astype(np.int64)
-        offsets = np.zeros(n_rows.size + 1, dtype=np.int64)
-        np.cumsum(np.bincount(entry[keep], minlength=n_rows.size), out=offsets[1:])
-        return offsets, refs
+        entry, row, tested = self._entry_row_slots()
+        offsets = np.zeros(self.arrays["list_regions"].size + 1, dtype=np.int64)
+        np.cumsum(np.bincount(entry[tested], minlength=offsets.size - 1), out=offsets[1:])
+        return offsets, self.arrays["region_rows"][row[tested]].astype(np.int64)
 
     def entry_violation(self, e: int, t: np.ndarray) -> float:
         """Largest violation of the rows list entry ``e`` tests (its region's rows under its mask) at ``t``."""
