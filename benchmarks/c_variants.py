@@ -59,12 +59,12 @@ ROOT, RUNTIME, BENCH_C = _BENCH.ROOT, _BENCH.RUNTIME, _BENCH.BENCH_C
 C_FLAGS = [flag for flag in _BENCH.C_FLAGS if flag != "-shared"]  # objects first, then one library each
 
 
-def _split_layout(spec: str) -> tuple[str, str]:
-    """(source spec, layout) of a variant ``SPEC[@fast|@compact]``."""
+def _split_layout(spec: str) -> tuple[str, str | None]:
+    """(source spec, layout or None when the variant names none) of a variant ``SPEC[@fast|@compact]``."""
     base, at, layout = spec.rpartition("@")
     if at and layout in ("fast", "compact"):
         return base, layout
-    return spec, "fast"
+    return spec, None
 
 
 def _variant_sources(spec: str) -> tuple[str, str]:
@@ -117,18 +117,17 @@ def _build(variants: list[str], tables, work: Path) -> list[ctypes.CDLL]:
         raise SystemExit("benchmarks/c_variants.py needs a C compiler (cc)")
     objects: dict[str, list[str]] = {}
     libs = []
-    spec_of = list(variants)
     current = (RUNTIME / "uqh_empc.h").read_text()
     for i, spec in enumerate(variants):
         spec, layout = _split_layout(spec)
         source, header = _variant_sources(spec)
-        key = hashlib.sha256(header.encode()).hexdigest()[:12] + "-" + layout
+        key = hashlib.sha256(header.encode()).hexdigest()[:12] + "-" + (layout or "default")
         exported = work / f"tables-{key}"
         if not exported.exists():
             if header == current:
-                export_c(tables, exported, "double", layout=layout)
-            else:  # another runtime version: its own exporter writes its descriptors
-                _export_at_revision(spec[:-1], tables.path, exported, layout if "@" in spec_of[i] else None, work)
+                export_c(tables, exported, "double", layout=layout or "fast")
+            else:  # another runtime version (a REV: variant): its own exporter writes its descriptors
+                _export_at_revision(spec[:-1], tables.path, exported, layout, work)
         table_sources = sorted(exported.glob("uqh_empc_*.c"))
         include = work / f"include-{key}"
         if key not in objects:

@@ -193,10 +193,9 @@ def _daqp_pass(qp, theta: np.ndarray, n_u: int):
     return one_pass
 
 
-def _daqp(qp, theta: np.ndarray, n_u: int):
+def _daqp(one_pass):
     """Returns (median Python seconds per update+solve, median internal solve seconds, du0 (P, n_u))
-    over three passes of :func:`_daqp_pass`."""
-    one_pass = _daqp_pass(qp, theta, n_u)
+    over three passes of ``one_pass`` (:func:`_daqp_pass`)."""
     py, internal = [], []
     for _ in range(3):
         seconds, times, du0 = one_pass()
@@ -205,12 +204,12 @@ def _daqp(qp, theta: np.ndarray, n_u: int):
     return statistics.median(py), statistics.median(internal), du0
 
 
-def _paired_daqp_ratio(lib, desc, qp, theta: np.ndarray, n_u: int, c_reps: int, rounds: int) -> float:
+def _paired_daqp_ratio(lib, desc, one_pass, theta: np.ndarray, c_reps: int, rounds: int) -> float:
     """DAQP's median internal solve time over the C first move, measured in alternation: in each round
     one C loop over the parameters, then one DAQP pass over them; the median of the per-round ratios.
     The machine's speed drifts within minutes (BENCHMARKS.md s.3), so the two times of a ratio are
-    taken seconds apart, not at the two ends of a controller's measurements."""
-    one_pass = _daqp_pass(qp, theta, n_u)
+    taken seconds apart, not at the two ends of a controller's measurements. ``one_pass``: the
+    :func:`_daqp_pass` of the same ``theta``."""
     ratios = []
     for _ in range(rounds):
         c_ns = _c_ns(lib, desc, theta, c_reps, 1)
@@ -345,10 +344,11 @@ def run(args) -> dict:
                 checked = few[:20]  # the first moves compared with the table's
                 osqp_du0 = np.array([online.first_move(th) for th in checked])
             r["osqp_us"] = 1e6 * osqp_s
-            daqp_py, daqp_internal, daqp_du0 = _daqp(qp, theta, table.n_u)
+            daqp_pass = _daqp_pass(qp, theta, table.n_u)
+            daqp_py, daqp_internal, daqp_du0 = _daqp(daqp_pass)
             r["daqp_python_us"] = 1e6 * daqp_py
             r["daqp_internal_us"] = 1e6 * daqp_internal
-            r["daqp_internal_over_c_paired"] = _paired_daqp_ratio(lib, desc, qp, theta, table.n_u, max(1, args.c_reps // 4),
+            r["daqp_internal_over_c_paired"] = _paired_daqp_ratio(lib, desc, daqp_pass, theta, max(1, args.c_reps // 4),
                                                                   args.repeats)  # fmt: skip
             table_du0 = table.evaluate(theta).du0
             r["max_diff_daqp"] = float(np.nanmax(np.abs(daqp_du0 - table_du0)))

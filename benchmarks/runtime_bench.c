@@ -28,13 +28,13 @@ static double now_ns(void)
     return (double)ts.tv_sec * 1e9 + (double)ts.tv_nsec;
 }
 
-/* Evaluate the n_points parameters (row-major, n_theta each) `reps` times; returns the mean
- * nanoseconds per evaluation (negative if an evaluation failed). `checksum` receives the
+/* Evaluate parameter p (row-major, n_theta each) with controller cs[p * cs_step], every p, `reps`
+ * times; the mean nanoseconds per evaluation (negative if one failed). `checksum` receives the
  * sum of the first moves (keeps the compiler from dropping the loop). */
-double bench_loop(const uqh_empc_controller *c, int n_points, const double *theta, int reps, double *checksum)
+static double time_evaluations(const uqh_empc_controller *const *cs, size_t cs_step, int n_points,
+                               const double *theta, int n_theta, int reps, double *checksum)
 {
-    const int n = c->n_theta;
-    uqh_empc_real *t = (uqh_empc_real *)malloc(sizeof(uqh_empc_real) * (size_t)n_points * (size_t)n);
+    uqh_empc_real *t = (uqh_empc_real *)malloc(sizeof(uqh_empc_real) * (size_t)n_points * (size_t)n_theta);
     uqh_empc_real du0[UQH_EMPC_MAX_OUTPUTS];
     volatile double sink = 0.0;
     double start, stop, acc = 0.0;
@@ -42,13 +42,13 @@ double bench_loop(const uqh_empc_controller *c, int n_points, const double *thet
     if (t == NULL) {
         return -1.0;
     }
-    for (i = 0; i < n_points * n; ++i) {
+    for (i = 0; i < n_points * n_theta; ++i) {
         t[i] = (uqh_empc_real)theta[i];
     }
     start = now_ns();
     for (r = 0; r < reps; ++r) {
         for (p = 0; p < n_points; ++p) {
-            const int k = uqh_empc_evaluate(c, t + (size_t)p * (size_t)n, du0, NULL, NULL);
+            const int k = uqh_empc_evaluate(cs[(size_t)p * cs_step], t + (size_t)p * (size_t)n_theta, du0, NULL, NULL);
             failed |= k != UQH_EMPC_STATUS_OK;
             acc += (double)du0[0];
         }
@@ -58,6 +58,12 @@ double bench_loop(const uqh_empc_controller *c, int n_points, const double *thet
     *checksum = sink;
     free(t);
     return failed ? -1.0 : (stop - start) / ((double)reps * (double)n_points);
+}
+
+/* The n_points parameters with controller c, `reps` times (time_evaluations). */
+double bench_loop(const uqh_empc_controller *c, int n_points, const double *theta, int reps, double *checksum)
+{
+    return time_evaluations(&c, 0, n_points, theta, c->n_theta, reps, checksum);
 }
 
 /* The mode selection: mean nanoseconds of one attitude + one altitude selection. */
@@ -87,37 +93,20 @@ double bench_modes(int n_points, const double *rates, int reps)
 double bench_sequence(int loop, int n_points, const int *modes, const double *theta, int n_theta, int reps,
                       double *checksum)
 {
-    uqh_empc_real *t = (uqh_empc_real *)malloc(sizeof(uqh_empc_real) * (size_t)n_points * (size_t)n_theta);
     const uqh_empc_controller **cs =
         (const uqh_empc_controller **)malloc(sizeof(*cs) * (size_t)(n_points > 0 ? n_points : 1));
-    uqh_empc_real du0[UQH_EMPC_MAX_OUTPUTS];
-    volatile double sink = 0.0;
-    double start, stop, acc = 0.0;
-    int p, r, i, failed = 0;
-    if (t == NULL || cs == NULL) {
-        free(t);
-        free(cs);
+    double ns = -1.0;
+    int p, missing = 0;
+    if (cs == NULL) {
         return -1.0;
-    }
-    for (i = 0; i < n_points * n_theta; ++i) {
-        t[i] = (uqh_empc_real)theta[i];
     }
     for (p = 0; p < n_points; ++p) {
         cs[p] = bench_controller(loop, modes[p]);
-        failed |= cs[p] == NULL;
+        missing |= cs[p] == NULL;
     }
-    start = now_ns();
-    for (r = 0; r < reps && !failed; ++r) {
-        for (p = 0; p < n_points; ++p) {
-            const int k = uqh_empc_evaluate(cs[p], t + (size_t)p * (size_t)n_theta, du0, NULL, NULL);
-            failed |= k != UQH_EMPC_STATUS_OK;
-            acc += (double)du0[0];
-        }
+    if (!missing) {
+        ns = time_evaluations(cs, 1, n_points, theta, n_theta, reps, checksum);
     }
-    stop = now_ns();
-    sink = acc;
-    *checksum = sink;
-    free(t);
     free(cs);
-    return failed ? -1.0 : (stop - start) / ((double)reps * (double)n_points);
+    return ns;
 }
