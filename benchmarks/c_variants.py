@@ -11,7 +11,7 @@ Usage::
 
     python benchmarks/c_variants.py VARIANT VARIANT [VARIANT ...]
         [--tables tables/seed] [--controllers attitude-1,attitude-6] [--rounds 24]
-        [--points 2000] [--reps 20] [--seed 0] [--json FILE]
+        [--points 2000] [--reps 20] [--seed 0] [--sample uniform|s4] [--json FILE]
 
 A variant is a path to a ``uqh_empc.c`` (the header of ``runtime/`` is used), or ``REV:``, a git
 revision whose ``runtime/uqh_empc.c`` and ``runtime/uqh_empc.h`` are taken (``HEAD:``,
@@ -67,8 +67,9 @@ def _split_layout(spec: str) -> tuple[str, str | None]:
     return spec, None
 
 
-def _variant_sources(spec: str) -> tuple[str, str]:
-    """(C source text, header text) of a variant: a file path, or ``REV:`` for a git revision."""
+def _variant_sources(spec: str, current: str) -> tuple[str, str]:
+    """(C source text, header text) of a variant: a file path (with ``current``, the text of the
+    runtime's header, read once), or ``REV:`` for a git revision."""
     if spec.endswith(":") and not Path(spec).exists():
         rev = spec[:-1]
 
@@ -83,7 +84,7 @@ def _variant_sources(spec: str) -> tuple[str, str]:
     path = Path(spec)
     if not path.is_file():
         raise SystemExit(f"variant {spec!r}: not a file (nor REV: for a git revision)")
-    return path.read_text(), (RUNTIME / "uqh_empc.h").read_text()
+    return path.read_text(), current
 
 
 def _export_at_revision(rev: str, tables_dir, out: Path, layout: str | None, work: Path) -> None:
@@ -120,7 +121,7 @@ def _build(variants: list[str], tables, work: Path) -> list[ctypes.CDLL]:
     current = (RUNTIME / "uqh_empc.h").read_text()
     for i, spec in enumerate(variants):
         spec, layout = _split_layout(spec)
-        source, header = _variant_sources(spec)
+        source, header = _variant_sources(spec, current)
         key = hashlib.sha256(header.encode()).hexdigest()[:12] + "-" + (layout or "default")
         exported = work / f"tables-{key}"
         if not exported.exists():
@@ -170,6 +171,16 @@ def _paired(libs, loop: str, mode: int, theta: np.ndarray, rounds: int, reps: in
             for v in range(len(libs))]  # fmt: skip
 
 
+def _closed_loop_theta(log, loop: str, mode: int, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """The parameters of the ticks of the S4 run ``log`` in which ``loop`` used ``mode``, in tick
+    order, clipped to the box as ``Controller`` does."""
+    theta_all, modes = (log.theta_att, log.mode_att) if loop == "attitude" else (log.theta_alt, log.mode_alt)
+    keep = np.all(np.isfinite(theta_all), axis=1) & (modes == mode)
+    if not keep.any():
+        raise SystemExit(f"--sample s4: the S4 run never uses {loop}-{mode}; choose a mode it visits")
+    return np.clip(theta_all[keep], lo, hi)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("variants", nargs="+", metavar="VARIANT", help="uqh_empc.c path or REV: (at least two)")
@@ -180,6 +191,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--points", type=int, default=2000)
     parser.add_argument("--reps", type=int, default=20, help="passes over the points per timed loop")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--sample", choices=("uniform", "s4"), default="uniform",
+                        help="uniform: --points uniform samples of each controller's box (default); s4: the "
+                             "parameters of the controller's ticks of the S4 closed-loop run, in tick order "
+                             "(the tables and the branch predictors warm, as on a flight controller)")  # fmt: skip
     parser.add_argument("--json", help="also write the results to this file")
     args = parser.parse_args(argv)
     if len(args.variants) < 2:
@@ -201,6 +216,9 @@ def main(argv: list[str] | None = None) -> int:
             raise SystemExit(f"--controllers: {item.strip()!r} is not a controller of {args.tables}")
         wanted.append((loop, int(mode)))
     rng = np.random.default_rng(args.seed)
+    log = _BENCH._closed_loop_log(tables) if args.sample == "s4" else None
+    if args.sample == "s4" and log is None:
+        raise SystemExit(f"--sample s4: {args.tables} does not hold every mode, so S4 cannot run")
     work = Path(tempfile.mkdtemp(prefix="uqh-empc-variants-"))
     try:
         print(f"compiling {len(args.variants)} variants ...", file=sys.stderr, flush=True)
@@ -211,7 +229,10 @@ def main(argv: list[str] | None = None) -> int:
         for loop, mode in wanted:
             a = tables.controller(loop, mode).arrays
             lo, hi = a["theta_lo"], a["theta_hi"]
-            theta = lo + (hi - lo) * rng.uniform(size=(args.points, lo.size))
+            if log is None:
+                theta = lo + (hi - lo) * rng.uniform(size=(args.points, lo.size))
+            else:
+                theta = _closed_loop_theta(log, loop, mode, lo, hi)
             for spec, row in zip(args.variants, _paired(libs, loop, mode, theta, args.rounds, args.reps)):
                 results.append({"controller": f"{loop}-{mode}", "variant": spec, **row})
                 same = "yes" if row["same_checksum"] else "**no**"

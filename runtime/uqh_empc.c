@@ -42,10 +42,10 @@ static uqh_empc_real uqh_empc_abs(uqh_empc_real x)
     return x < (uqh_empc_real)0 ? -x : x;
 }
 
-/* a * b fits int32 and equals len (a >= 0, b >= 1) */
+/* a * b equals len (a >= 0, b >= 1; the product in 64 bits, so it fits int32 when equal) */
 static int uqh_empc_len_ok(int32_t len, int32_t a, int32_t b)
 {
-    return a >= 0 && a <= INT32_MAX / b && len == a * b;
+    return a >= 0 && (int64_t)a * (int64_t)b == (int64_t)len;
 }
 
 /* The O(1) checks of every call: dimensions, lengths, pointers, the ends of the offsets. */
@@ -102,37 +102,72 @@ static int uqh_empc_descriptor_ok(const uqh_empc_controller *c)
 
 /* sum_{i<n} a[i] * t[i], left to right.
  *
- * The first 16 terms are written out, each behind a test of n: a test takes the same way at
- * every call for one controller and is predicted, whereas the exit of a counted loop over a
- * dozen terms was mispredicted often enough to cost about 10 % of a first move (paired
- * measurement, benchmarks/BENCHMARKS.md). The sums and their order are the same. */
-static uqh_empc_real uqh_empc_dot(const uqh_empc_store *a, const uqh_empc_real *t, int32_t n)
+ * For n <= 16 the terms 1 .. n-1 are a written-out run entered by one jump on n (case n - 1
+ * adds p[-(n-1)] * q[-(n-1)] = a[1] * t[1] and falls through to a[n-1] * t[n-1]; p and q
+ * point one past the last term): a jump that takes the same way at every call for one
+ * controller and is predicted, in place of 4.2's test per term (more instructions) or a
+ * counted loop, whose exit was mispredicted (paired measurements, benchmarks/BENCHMARKS.md).
+ * The sums and their order are the same either way. */
+static inline uqh_empc_real uqh_empc_dot(const uqh_empc_store *a, const uqh_empc_real *t, int32_t n)
 {
     uqh_empc_real s = (uqh_empc_real)a[0] * t[0];
+    const uqh_empc_store *p = a + n;
+    const uqh_empc_real *q = t + n;
     int32_t i;
-#define UQH_EMPC_TERM(k)                                                                                         \
-    if (n <= (k)) {                                                                                              \
-        return s;                                                                                                \
-    }                                                                                                            \
-    s += (uqh_empc_real)a[k] * t[k];
-    UQH_EMPC_TERM(1)
-    UQH_EMPC_TERM(2)
-    UQH_EMPC_TERM(3)
-    UQH_EMPC_TERM(4)
-    UQH_EMPC_TERM(5)
-    UQH_EMPC_TERM(6)
-    UQH_EMPC_TERM(7)
-    UQH_EMPC_TERM(8)
-    UQH_EMPC_TERM(9)
-    UQH_EMPC_TERM(10)
-    UQH_EMPC_TERM(11)
-    UQH_EMPC_TERM(12)
-    UQH_EMPC_TERM(13)
-    UQH_EMPC_TERM(14)
-    UQH_EMPC_TERM(15)
-#undef UQH_EMPC_TERM
-    for (i = 16; i < n; ++i) {
-        s += (uqh_empc_real)a[i] * t[i];
+    if (n > 16) {
+        for (i = 1; i < n; ++i) {
+            s += (uqh_empc_real)a[i] * t[i];
+        }
+        return s;
+    }
+    switch (n - 1) {
+    case 15:
+        s += (uqh_empc_real)p[-15] * q[-15];
+        /* fall through */
+    case 14:
+        s += (uqh_empc_real)p[-14] * q[-14];
+        /* fall through */
+    case 13:
+        s += (uqh_empc_real)p[-13] * q[-13];
+        /* fall through */
+    case 12:
+        s += (uqh_empc_real)p[-12] * q[-12];
+        /* fall through */
+    case 11:
+        s += (uqh_empc_real)p[-11] * q[-11];
+        /* fall through */
+    case 10:
+        s += (uqh_empc_real)p[-10] * q[-10];
+        /* fall through */
+    case 9:
+        s += (uqh_empc_real)p[-9] * q[-9];
+        /* fall through */
+    case 8:
+        s += (uqh_empc_real)p[-8] * q[-8];
+        /* fall through */
+    case 7:
+        s += (uqh_empc_real)p[-7] * q[-7];
+        /* fall through */
+    case 6:
+        s += (uqh_empc_real)p[-6] * q[-6];
+        /* fall through */
+    case 5:
+        s += (uqh_empc_real)p[-5] * q[-5];
+        /* fall through */
+    case 4:
+        s += (uqh_empc_real)p[-4] * q[-4];
+        /* fall through */
+    case 3:
+        s += (uqh_empc_real)p[-3] * q[-3];
+        /* fall through */
+    case 2:
+        s += (uqh_empc_real)p[-2] * q[-2];
+        /* fall through */
+    case 1:
+        s += (uqh_empc_real)p[-1] * q[-1];
+        /* fall through */
+    default:
+        break;
     }
     return s;
 }
@@ -307,64 +342,36 @@ static int32_t uqh_empc_pick(const uqh_empc_controller *c, int32_t g, const uqh_
     return best;
 }
 
-/* Split h of the tree (valid index) at t: the row, and *s = a . t (the contract's sum). */
-static const uqh_empc_store *uqh_empc_split(const uqh_empc_controller *c, int32_t h, const uqh_empc_real *t,
-                                            uqh_empc_real *s)
-{
-    const uqh_empc_store *a = c->tree_hp + (size_t)h * (size_t)(c->n_theta + 1);
-    *s = uqh_empc_dot(a, t, c->n_theta);
-    return a;
-}
-
 /* The contract's point location of the normalised point t: the region, or UQH_EMPC_BAD.
  *
- * The tree is walked two levels per step: the dot products of node k and of both its children
- * do not depend on each other, so they are formed together (the processor overlaps them instead
- * of waiting for each decision before it loads the next split) and the two decisions are taken
- * after. The decisions, sums and checks are exactly those of a walk one level at a time; only
- * the product of the child not taken is wasted. */
+ * One level per step, the decision a branch whose two sides load different nodes: a processor
+ * that predicts it goes on to the next split's loads and product before the sum is known,
+ * instead of waiting for each decision (a select of the child index, which compilers prefer
+ * for a plain two-way choice, keeps every level in one chain of dependent loads and sums). */
 static int32_t uqh_empc_locate(const uqh_empc_controller *c, const uqh_empc_real *t)
 {
+    const int32_t n = c->n_theta;
+    const int32_t *node_hp = c->node_hp, *node_next = c->node_next;
+    const uint32_t n_tree_hp = (uint32_t)c->n_tree_hp, last = (uint32_t)c->n_nodes - 1u;
     int32_t k = 0; /* node index, always in [0, n_nodes) */
-    int32_t d, h, next;
+    int32_t d, h = node_hp[0], next;
 
-    for (d = 0; d < c->tree_depth;) {
-        const uqh_empc_store *a, *a_child[2] = {NULL, NULL};
-        uqh_empc_real s, s_child[2] = {0, 0};
-        int32_t i;
-        h = c->node_hp[k];
-        next = c->node_next[k];
-        if (h < 0) {
-            break; /* a leaf (or an invalid code, refused below) */
+    for (d = c->tree_depth; d > 0 && h >= 0; --d) {
+        const uqh_empc_store *a;
+        next = node_next[k];
+        if ((uint32_t)h >= n_tree_hp || (uint32_t)next >= last || next <= k) {
+            return UQH_EMPC_BAD; /* the split exists; the children follow their parent and exist */
         }
-        /* the split exists; the children follow their parent and exist */
-        if (h >= c->n_tree_hp || next <= k || next >= c->n_nodes - 1) {
-            return UQH_EMPC_BAD;
+        a = c->tree_hp + (size_t)h * (size_t)(n + 1);
+        if (uqh_empc_dot(a, t, n) <= (uqh_empc_real)a[n]) {
+            k = next;
+            h = node_hp[next];
+        } else {
+            k = next + 1;
+            h = node_hp[next + 1];
         }
-        a = uqh_empc_split(c, h, t, &s);
-        if (d + 1 < c->tree_depth) { /* the children's splits, where they exist */
-            for (i = 0; i < 2; ++i) {
-                const int32_t hc = c->node_hp[next + i];
-                if (hc >= 0 && hc < c->n_tree_hp) {
-                    a_child[i] = uqh_empc_split(c, hc, t, &s_child[i]);
-                }
-            }
-        }
-        i = (s <= (uqh_empc_real)a[c->n_theta]) ? 0 : 1;
-        k = next + i;
-        ++d;
-        if (a_child[i] == NULL) {
-            continue; /* a leaf, an invalid split code or the depth: the next pass decides */
-        }
-        next = c->node_next[k];
-        if (next <= k || next >= c->n_nodes - 1) {
-            return UQH_EMPC_BAD;
-        }
-        k = (s_child[i] <= (uqh_empc_real)a_child[i][c->n_theta]) ? next : next + 1;
-        ++d;
     }
-    h = c->node_hp[k];
-    next = c->node_next[k];
+    next = node_next[k]; /* h is node_hp[k] */
     if (h == UQH_EMPC_LEAF) {
         return (next >= 0 && next < c->n_regions) ? next : UQH_EMPC_BAD;
     }
@@ -384,22 +391,20 @@ static int32_t uqh_empc_normalise_locate(const uqh_empc_controller *c, const uqh
         return UQH_EMPC_BAD;
     }
     n = c->n_theta;
-    if (!uqh_empc_all_finite(theta, n)) {
-        return -UQH_EMPC_STATUS_NON_FINITE;
-    }
     limit = (uqh_empc_real)1 + c->box_tol;
 #ifdef UQH_EMPC_MIN_BOX_LIMIT
     if (limit < UQH_EMPC_MIN_BOX_LIMIT) {
         limit = UQH_EMPC_MIN_BOX_LIMIT;
     }
 #endif
+    /* One pass: a non-finite theta_i gives a non-finite or NaN t_i, which fails the box test
+     * (false for a NaN); so only a failed pass asks which status applies, in the contract's
+     * order: any non-finite component first, then the box (also a corrupted centre or scale). */
     for (i = 0; i < n; ++i) {
-        t[i] = (theta[i] - (uqh_empc_real)c->center[i]) * (uqh_empc_real)c->inv_scale[i];
-    }
-    for (i = 0; i < n; ++i) {
-        /* also false for a NaN t (a corrupted centre or scale) */
-        if (!(t[i] <= limit && t[i] >= -limit)) {
-            return -UQH_EMPC_STATUS_OUTSIDE_BOX;
+        const uqh_empc_real x = (theta[i] - (uqh_empc_real)c->center[i]) * (uqh_empc_real)c->inv_scale[i];
+        t[i] = x;
+        if (!(x <= limit && x >= -limit)) { /* two tests taken the same way (|x| would be a guess on the sign) */
+            return uqh_empc_all_finite(theta, n) ? -UQH_EMPC_STATUS_OUTSIDE_BOX : -UQH_EMPC_STATUS_NON_FINITE;
         }
     }
     return uqh_empc_locate(c, t);

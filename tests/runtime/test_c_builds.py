@@ -158,7 +158,7 @@ def test_corrupted_descriptor_returns_bad_table(table_set, clibs):
                 "split index out of range": _set(lib, "NODE_HP", int(a["tree_hp"].shape[0])),
                 "invalid node code": _set(lib, "NODE_HP", -3),
             })  # fmt: skip
-            first = int(a["node_next"][0])  # the walk takes two levels per step: the children's checks
+            first = int(a["node_next"][0])  # the checks at the second level (either child taken)
             if int(a["tree_depth"][0]) >= 2 and np.all(a["node_hp"][first : first + 2] >= 0):
                 both = lambda name, value: lambda k: (_set(lib, name, value, first)(k), _set(lib, name, value, first + 1)(k))  # noqa: E731
                 cases.update({
