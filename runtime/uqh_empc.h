@@ -38,12 +38,13 @@
 extern "C" {
 #endif
 
-/* 5.1: the tree walk takes one level per step, its decision a branch that a predicting processor
- * runs ahead of (5.0 formed a node's and both children's splits together and took the first of
- * the two decisions without a branch: a chain of dependent loads and sums per step); the dot products enter a
- * written-out run of terms by one jump on n; the finiteness test, the normalisation and the box
- * test are one pass. The same sums in the same order, the same statuses: the same results as
- * 5.0, 16-21 % faster on the seed set.
+/* 5.1: the tree walk takes one level per step, its decision a branch that a predicting
+ * processor runs ahead of (5.0 formed a node's and both children's splits together and took the
+ * first of the two decisions without a branch: a chain of dependent loads and sums per step);
+ * the dot products enter a written-out run of terms by one jump on n; the finiteness test, the
+ * normalisation and the box test are one pass. The same sums in the same order, the same
+ * statuses: the same results as 5.0, 16-20 % faster on the seed set (paired; 29-31 % along a
+ * closed loop).
  * 5.0: resolved list rows (export-c --layout fast, the default): the descriptor gains len_list_rows,
  * list_row_offsets and list_rows, each list entry's tested rows in order, so that pass 1 reads an
  * entry's row references in one run instead of its region's offsets, rows and mask (6-18 %
