@@ -171,14 +171,13 @@ def _paired(libs, loop: str, mode: int, theta: np.ndarray, rounds: int, reps: in
             for v in range(len(libs))]  # fmt: skip
 
 
-def _closed_loop_theta(log, loop: str, mode: int, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+def _closed_loop_theta(tables, log, loop: str, mode: int) -> np.ndarray:
     """The parameters of the ticks of the S4 run ``log`` in which ``loop`` used ``mode``, in tick
     order, clipped to the box as ``Controller`` does."""
-    theta_all, modes = (log.theta_att, log.mode_att) if loop == "attitude" else (log.theta_alt, log.mode_alt)
-    keep = np.all(np.isfinite(theta_all), axis=1) & (modes == mode)
-    if not keep.any():
+    theta, modes = _BENCH.closed_loop_ticks(tables, log, loop)
+    if not np.any(modes == mode):
         raise SystemExit(f"--sample s4: the S4 run never uses {loop}-{mode}; choose a mode it visits")
-    return np.clip(theta_all[keep], lo, hi)
+    return theta[modes == mode]
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -216,9 +215,17 @@ def main(argv: list[str] | None = None) -> int:
             raise SystemExit(f"--controllers: {item.strip()!r} is not a controller of {args.tables}")
         wanted.append((loop, int(mode)))
     rng = np.random.default_rng(args.seed)
-    log = _BENCH._closed_loop_log(tables) if args.sample == "s4" else None
+    log = _BENCH.closed_loop_log(tables) if args.sample == "s4" else None
     if args.sample == "s4" and log is None:
         raise SystemExit(f"--sample s4: {args.tables} does not hold every mode, so S4 cannot run")
+    samples = []  # before compiling: a mode the closed loop never visits is a quick error
+    for loop, mode in wanted:
+        a = tables.controller(loop, mode).arrays
+        lo, hi = a["theta_lo"], a["theta_hi"]
+        if log is None:
+            samples.append(lo + (hi - lo) * rng.uniform(size=(args.points, lo.size)))
+        else:
+            samples.append(_closed_loop_theta(tables, log, loop, mode))
     work = Path(tempfile.mkdtemp(prefix="uqh-empc-variants-"))
     try:
         print(f"compiling {len(args.variants)} variants ...", file=sys.stderr, flush=True)
@@ -226,13 +233,7 @@ def main(argv: list[str] | None = None) -> int:
         results = []
         print("| controller | variant | median ns | min ns | median ratio to the first | checksum as the first's |")
         print("|---|---|---|---|---|---|")
-        for loop, mode in wanted:
-            a = tables.controller(loop, mode).arrays
-            lo, hi = a["theta_lo"], a["theta_hi"]
-            if log is None:
-                theta = lo + (hi - lo) * rng.uniform(size=(args.points, lo.size))
-            else:
-                theta = _closed_loop_theta(log, loop, mode, lo, hi)
+        for (loop, mode), theta in zip(wanted, samples):
             for spec, row in zip(args.variants, _paired(libs, loop, mode, theta, args.rounds, args.reps)):
                 results.append({"controller": f"{loop}-{mode}", "variant": spec, **row})
                 same = "yes" if row["same_checksum"] else "**no**"

@@ -136,7 +136,7 @@ def bench_signatures(lib: ctypes.CDLL) -> ctypes.CDLL:
     return lib
 
 
-def _build_c(table_set, work: Path) -> ctypes.CDLL:
+def _build_c(table_set, work: Path) -> tuple[ctypes.CDLL, dict]:
     from uqh_empc.export_c import export_c
 
     cc = shutil.which(os.environ.get("CC") or "cc")
@@ -218,7 +218,7 @@ def _paired_daqp_ratio(lib, desc, one_pass, theta: np.ndarray, c_reps: int, roun
     return statistics.median(ratios)
 
 
-def _closed_loop_log(table_set):
+def closed_loop_log(table_set):
     """The log of a closed-loop run (scenario S4, the explicit controller), or None when the set
     does not hold every mode."""
     cfg = table_set.config
@@ -231,20 +231,27 @@ def _closed_loop_log(table_set):
     return simulate("S4", "explicit", tables=table_set, seed=0).log
 
 
+def closed_loop_ticks(table_set, log, loop: str) -> tuple[np.ndarray, np.ndarray]:
+    """(theta, modes) of the ticks of the closed-loop run ``log`` with a finite parameter and a
+    mode, in tick order: ``theta`` (ticks, n_theta) clipped to the box of each tick's controller
+    as ``Controller`` does, ``modes`` (ticks,) int32. Also used by ``benchmarks/c_variants.py``."""
+    theta_all, modes = (log.theta_att, log.mode_att) if loop == "attitude" else (log.theta_alt, log.mode_alt)
+    keep = np.all(np.isfinite(theta_all), axis=1) & (modes >= 1)
+    theta, modes = theta_all[keep].copy(), modes[keep].astype(np.int32)
+    for j in np.unique(modes):
+        a = table_set.controller(loop, int(j)).arrays
+        theta[modes == j] = np.clip(theta[modes == j], a["theta_lo"], a["theta_hi"])
+    return np.ascontiguousarray(theta), modes
+
+
 def _closed_loop_c(lib, table_set, log, reps: int, repeats: int) -> dict | None:
     """Per loop: mean ns of one C first move over the run's parameters in tick order, each with the
     controller of its tick's mode (clipped to the box as ``Controller`` does), and the ticks per mode."""
     if log is None:
         return None
     out = {}
-    for code, (loop, theta_all, modes) in enumerate((("attitude", log.theta_att, log.mode_att),
-                                                     ("altitude", log.theta_alt, log.mode_alt))):  # fmt: skip
-        keep = np.all(np.isfinite(theta_all), axis=1) & (modes >= 1)
-        theta, modes = theta_all[keep].copy(), modes[keep].astype(np.int32)
-        for j in np.unique(modes):
-            a = table_set.controller(loop, int(j)).arrays
-            theta[modes == j] = np.clip(theta[modes == j], a["theta_lo"], a["theta_hi"])
-        theta = np.ascontiguousarray(theta)
+    for code, loop in enumerate(("attitude", "altitude")):
+        theta, modes = closed_loop_ticks(table_set, log, loop)
         checksum = ctypes.c_double()
         times = [lib.bench_sequence(code, modes.size, modes.ctypes.data, theta.ctypes.data, theta.shape[1], reps,
                                     ctypes.byref(checksum)) for _ in range(repeats)]  # fmt: skip
@@ -257,7 +264,7 @@ def _closed_loop_c(lib, table_set, log, reps: int, repeats: int) -> dict | None:
 
 def _controller_step(table_set, log, repeats: int) -> dict | None:
     """Median seconds of one ``Controller.step`` (attitude + altitude) on the measurements of the
-    closed-loop run ``log`` (:func:`_closed_loop_log`), native and numpy paths."""
+    closed-loop run ``log`` (:func:`closed_loop_log`), native and numpy paths."""
     if log is None:
         return None
     from uqh_empc.runtime import Controller, Measurement, load_tables
@@ -365,7 +372,7 @@ def run(args) -> dict:
         rates = rng.uniform(-0.05, 0.05, size=(args.points, 2))
         mode_ns = statistics.median(lib.bench_modes(args.points, np.ascontiguousarray(rates).ctypes.data, args.c_reps)
                                     for _ in range(args.repeats))  # fmt: skip
-        log = _closed_loop_log(table_set)
+        log = closed_loop_log(table_set)
         closed_loop = _closed_loop_c(lib, table_set, log, max(1, args.c_reps // 20), args.repeats)
     finally:
         shutil.rmtree(work, ignore_errors=True)
