@@ -23,6 +23,7 @@ from mpt.query_order import QueryOrderSettings, order_for_queries, sampled_tests
 from mpt.reduce import reduce_partition
 from uqh_empc import __version__
 from uqh_empc.config import Config
+from uqh_empc.environment import build_environment, environment_differences
 from uqh_empc.loops import loop_spec
 from uqh_empc.runtime import tableformat as fmt
 
@@ -299,6 +300,7 @@ def build_table_set(
     builds = [results[c] for c in order]
     manifest = _manifest(config, settings, builds)
     log = {
+        "environment": build_environment(),
         "total_seconds": time.perf_counter() - t0,
         "controllers": {f"{b.loop}-{b.mode}": {"timings": b.timings, "solver": b.solver_stats} for b in builds},
     }
@@ -337,8 +339,10 @@ def complete_table_set(
     commits the small ones). Each missing controller is rebuilt, and its file is written (atomically:
     a temporary file renamed into place) only if it has exactly the size and sha256 the manifest
     records, so a completed set is byte for byte the set that was built. The manifest and the
-    present files are not touched. The build is deterministic, so a mismatch means the code (or
-    the platform's arithmetic) differs from the one that built the set.
+    present files are not touched. The build is deterministic on one platform, so a mismatch means
+    the code or the platform's arithmetic (processor, BLAS kernels, package versions: the error
+    names what differs from the environment in the set's ``build-log.json``) differs from the
+    build's.
 
     Parameters
     ----------
@@ -362,6 +366,7 @@ def complete_table_set(
         match the manifest, or a rebuilt file differs from it.
     """
     import hashlib
+    import json
     import os
     from dataclasses import replace
     from pathlib import Path
@@ -387,13 +392,21 @@ def complete_table_set(
     schedule = sorted(todo, key=lambda c: (-_weight(config, *c), todo.index(c)))
     built: dict[tuple[str, int], ControllerBuild] = {}
 
+    def recorded_env() -> str:
+        try:
+            log = json.loads((path / fmt.BUILD_LOG).read_text())
+        except (OSError, ValueError):
+            log = None
+        return environment_differences(log.get("environment") if isinstance(log, dict) else None)
+
     def store(b: ControllerBuild) -> None:
         entry = entries[(b.loop, b.mode)]
         blob = npz_bytes(b.arrays)
         if len(blob) != entry["bytes"] or hashlib.sha256(blob).hexdigest() != entry["sha256"]:
             raise BuildError(
-                f"{b.loop}-{b.mode}: the rebuilt file differs from the manifest's sha256 (the code changed since "
-                f"the set was built: rebuild the whole set with --force)"
+                f"{b.loop}-{b.mode}: the rebuilt file differs from the manifest's sha256: the code or the "
+                f"platform's arithmetic differs from the build's (build environment -> here: {recorded_env()}); "
+                f"rebuild the whole set with --force"
             )
         tmp = path / f".{entry['file']}.tmp-{os.getpid()}"
         try:

@@ -118,6 +118,8 @@ def test_complete_refuses_a_rebuild_that_differs_from_the_manifest(small_set, tm
     result = run("build-tables", "--config", str(SMALL), "--out", str(target), "--complete", "--jobs", "1")
     assert result.returncode == 1, result.stderr
     assert "altitude-1" in result.stderr and "sha256" in result.stderr and "Traceback" not in result.stderr
+    # the built set records its environment; here it is the same, so the message says so
+    assert "build environment -> here: the same platform and packages" in result.stderr, result.stderr
     assert not (target / "altitude-1.npz").exists()
     assert not [p for p in target.iterdir() if p.name.startswith(".")]  # no temporary file left
 
@@ -209,12 +211,15 @@ def test_info_prints_the_table_and_refuses_a_missing_set(small_set, tmp_path):
     assert result.returncode == 0, result.stderr
     assert "attitude-1" in result.stdout and result.stdout.strip().splitlines()[-1].startswith("total")
     one_line_error(run("info", "--tables", str(tmp_path / "nowhere")), "nowhere")
-    assert "mean" in result.stdout.splitlines()[1]  # the sampled tests per query of each controller
+    lines = result.stdout.splitlines()
+    assert lines[1].startswith("built on ")  # the build environment of the log
+    assert "mean" in lines[2]  # the sampled tests per query of each controller
     # --json: the fast layout's resolved list rows, as export-c adds them
     from uqh_empc.export_c import resolved_bytes
     from uqh_empc.runtime import load_tables
 
     data = json.loads(run("info", "--tables", str(out), "--json").stdout)
+    assert data["build_environment"]["cpu"]
     tables = load_tables(out)
     for row in data["controllers"]:
         loop, mode = row["controller"].split("-")
@@ -229,3 +234,17 @@ def test_info_stops_quietly_when_its_reader_leaves(small_set):
     err = proc.stderr.read().decode()
     assert proc.wait(timeout=120) == 1
     assert err == "", err
+
+
+def test_the_build_log_records_the_environment_and_a_mismatch_names_it(small_set):
+    from uqh_empc.environment import build_environment, environment_differences
+
+    out, _ = small_set
+    recorded = json.loads((out / fmt.BUILD_LOG).read_text())["environment"]
+    here = build_environment()
+    assert recorded == here and here["cpu"] and here["packages"]["numpy"]
+    assert environment_differences(recorded, here) == "the same platform and packages"
+    other = {**recorded, "cpu": "another CPU", "packages": {**recorded["packages"], "scipy": "0.0"}}
+    said = environment_differences(other, here)
+    assert said == f"cpu: another CPU -> {here['cpu']}; package scipy: 0.0 -> {here['packages']['scipy']}"
+    assert environment_differences(None, here) == "the set records no build environment"

@@ -16,18 +16,22 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print one JSON object")
 
 
+def _build_log(table_set) -> dict:
+    """The set's ``build-log.json`` (timings, solver counts, build environment), or {}."""
+    log_file = Path(table_set.path) / "build-log.json"
+    try:
+        log = json.loads(log_file.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return {}
+    return log if isinstance(log, dict) else {}
+
+
 def rows(table_set) -> list[dict]:
     """One summary dict per controller (the columns of the info table)."""
     from uqh_empc.export_c import resolved_bytes
     from uqh_empc.runtime.tables import embedded_bytes
 
-    log = {}
-    log_file = Path(table_set.path) / "build-log.json"
-    if log_file.exists():
-        try:
-            log = json.loads(log_file.read_text(encoding="utf-8")).get("controllers", {})
-        except (OSError, ValueError):
-            log = {}
+    log = _build_log(table_set).get("controllers", {})
     out = []
     for entry in table_set.manifest["controllers"]:
         name = f"{entry['loop']}-{entry['mode']}"
@@ -84,8 +88,13 @@ def run(args: argparse.Namespace) -> int:
     except TableError as exc:
         raise UserError(str(exc)) from None
     if args.json:
-        print(json.dumps({"tables": str(args.tables), "sha256": table_set.sha256, "controllers": rows(table_set)}))
+        env = _build_log(table_set).get("environment")
+        print(json.dumps({"tables": str(args.tables), "sha256": table_set.sha256, "build_environment": env,
+                          "controllers": rows(table_set)}))  # fmt: skip
     else:
         print(f"table set {args.tables} (sha256 {table_set.sha256[:16]}...)")
+        env = _build_log(table_set).get("environment")
+        if isinstance(env, dict):
+            print(f"built on {env.get('machine')} {env.get('cpu')}, {env.get('blas')}")
         print_summary(table_set, sys.stdout)
     return EXIT_OK
