@@ -115,8 +115,13 @@ def _complete_repo_tables(config: Config) -> bool:
                         complete_table_set(config, REPO_TABLES, executor=pool)
                 else:
                     complete_table_set(config, REPO_TABLES)
-        except (BuildError, TableError, OSError):
-            return False  # the committed manifest is not this code's build: use the cache
+        except (BuildError, TableError, OSError) as exc:
+            import warnings
+
+            # the committed manifest is not this code's (or this platform's) build: use the cache
+            warnings.warn(f"tables/seed cannot be completed here ({exc}); the seed set is built into "
+                          f"{cache_root()} instead", RuntimeWarning, stacklevel=3)  # fmt: skip
+            return False
     return _loads(REPO_TABLES, config)
 
 

@@ -1,6 +1,8 @@
 """The committed ``tables/seed``: rebuilding a controller gives exactly the bytes its manifest records.
 
-In the default run: the altitude controllers and attitude mode 1 (whose data files are committed).
+On the platform that built the set (processor and BLAS as its ``build-log.json`` records them); on
+another one the bytes may differ in their last bits (decision T-4) and a mismatch skips, naming the
+differences. In the default run: the altitude controllers and attitude mode 1 (whose data files are committed).
 All 11 controllers in a slow-marked test (about half an hour on 2 cores).
 """
 
@@ -41,9 +43,27 @@ def _rebuild_matches(manifest, loop, mode):
     build = build_controller(config, loop, mode)
     blob = npz_bytes(build.arrays)
     entry = _entry(manifest, loop, mode)
-    assert len(blob) == entry["bytes"] and hashlib.sha256(blob).hexdigest() == entry["sha256"], f"{loop}-{mode}"
+    if len(blob) != entry["bytes"] or hashlib.sha256(blob).hexdigest() != entry["sha256"]:
+        other_platform, said = _platform_differences()
+        if other_platform:  # the bytes hold per platform (docs/decisions.md T-4): nothing to compare here
+            pytest.skip(f"{loop}-{mode}: tables/seed was built on another platform ({said})")
+        pytest.fail(f"{loop}-{mode}: the rebuild differs from the manifest (build environment -> here: {said})")
     assert build.counts == entry["counts"]
     return blob
+
+
+def _platform_differences() -> tuple[bool, str]:
+    """Whether this machine's processor or BLAS differ from the set's recorded build environment, and
+    every difference as text (uqh_empc.environment)."""
+    from uqh_empc.environment import build_environment, environment_differences
+
+    try:
+        recorded = json.loads((SEED_DIR / fmt.BUILD_LOG).read_text()).get("environment")
+    except (OSError, ValueError, AttributeError):
+        recorded = None
+    here = build_environment()
+    other = isinstance(recorded, dict) and any(recorded.get(k) != here[k] for k in ("machine", "cpu", "blas"))
+    return other, environment_differences(recorded, here)
 
 
 @pytest.mark.parametrize(("loop", "mode"), COMMITTED)
@@ -66,3 +86,35 @@ def test_the_committed_manifest_is_a_valid_table_set_header(manifest):
         assert (SEED_DIR / fmt.data_file_name(loop, mode)).exists()
     if all((SEED_DIR / c["file"]).exists() for c in manifest["controllers"]):
         load_tables(SEED_DIR)  # the whole set, when it has been built here
+
+
+def test_a_set_that_cannot_be_completed_warns_and_falls_back(synthetic_manifest_set, monkeypatch):
+    """seed_tables' fallback to the cache is not silent: the warning carries the reason (here a data
+    file rebuilt from the seed configuration that differs from a synthetic manifest's sha256)."""
+    from uqh_empc import table_cache
+
+    monkeypatch.setattr(table_cache, "REPO_TABLES", synthetic_manifest_set)
+    with pytest.warns(RuntimeWarning, match=r"tables/seed cannot be completed here \(altitude-1: the rebuilt file differs"):
+        assert table_cache._complete_repo_tables(uqh_empc.seed_config()) is False
+    assert not (synthetic_manifest_set / "altitude-1.npz").exists()  # nothing written that the manifest does not record
+
+
+@pytest.fixture
+def synthetic_manifest_set(tmp_path):
+    """A table set of the seed configuration and build settings whose altitude-1 file is missing and
+    whose manifest records other bytes for it (a synthetic altitude-1)."""
+    from uqh_empc.build import BuildSettings, _manifest
+    from uqh_empc.tables import write_table_set
+
+    class Fake:
+        def __init__(self, arrays):
+            self.loop, self.mode, self.arrays = "altitude", 1, arrays
+            self.counts, self.check = build.counts, None
+
+    build = build_controller(uqh_empc.seed_config(), "altitude", 1, BuildSettings(check_samples=0))
+    arrays = dict(build.arrays)
+    arrays["laws"] = arrays["laws"] * (1 + 2**-40)  # other last bits: another sha256
+    manifest = _manifest(uqh_empc.seed_config(), BuildSettings(), [Fake(arrays)])
+    path = write_table_set(tmp_path / "set", manifest, [(fmt.data_file_name("altitude", 1), npz_bytes(arrays))], None)
+    (path / fmt.data_file_name("altitude", 1)).unlink()
+    return path
