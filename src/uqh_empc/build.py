@@ -366,13 +366,12 @@ def complete_table_set(
         match the manifest, or a rebuilt file differs from it.
     """
     import hashlib
-    import json
     import os
     from dataclasses import replace
     from pathlib import Path
 
     from uqh_empc.runtime.tables import read_manifest
-    from uqh_empc.tables import npz_bytes
+    from uqh_empc.tables import npz_bytes, read_build_log
 
     path = Path(path)
     manifest = read_manifest(path)
@@ -392,20 +391,14 @@ def complete_table_set(
     schedule = sorted(todo, key=lambda c: (-_weight(config, *c), todo.index(c)))
     built: dict[tuple[str, int], ControllerBuild] = {}
 
-    def recorded_env() -> str:
-        try:
-            log = json.loads((path / fmt.BUILD_LOG).read_text())
-        except (OSError, ValueError):
-            log = None
-        return environment_differences(log.get("environment") if isinstance(log, dict) else None)
-
     def store(b: ControllerBuild) -> None:
         entry = entries[(b.loop, b.mode)]
         blob = npz_bytes(b.arrays)
         if len(blob) != entry["bytes"] or hashlib.sha256(blob).hexdigest() != entry["sha256"]:
             raise BuildError(
                 f"{b.loop}-{b.mode}: the rebuilt file differs from the manifest's sha256: the code or the "
-                f"platform's arithmetic differs from the build's (build environment -> here: {recorded_env()}); "
+                f"platform's arithmetic differs from the build's (build environment -> here: "
+                f"{environment_differences(read_build_log(path).get('environment'))}); "
                 f"rebuild the whole set with --force"
             )
         tmp = path / f".{entry['file']}.tmp-{os.getpid()}"

@@ -52,6 +52,21 @@ def _json_bytes(obj: Any) -> bytes:
     return fmt.json_text(obj).encode("ascii")
 
 
+def read_build_log(path) -> dict[str, Any]:
+    """The ``build-log.json`` of the table set at ``path`` (timings, solver counts, build environment).
+
+    Returns
+    -------
+    dict
+        The log, or ``{}`` when the set has none or it is unreadable (the log is informational).
+    """
+    try:
+        log = json.loads((Path(path) / fmt.BUILD_LOG).read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return {}
+    return log if isinstance(log, dict) else {}
+
+
 def _fsync_dir(path: Path) -> None:
     try:
         fd = os.open(path, os.O_RDONLY)

@@ -56,11 +56,9 @@ def _platform_differences() -> tuple[bool, str]:
     """Whether this machine's processor or BLAS differ from the set's recorded build environment, and
     every difference as text (uqh_empc.environment)."""
     from uqh_empc.environment import build_environment, environment_differences
+    from uqh_empc.tables import read_build_log
 
-    try:
-        recorded = json.loads((SEED_DIR / fmt.BUILD_LOG).read_text()).get("environment")
-    except (OSError, ValueError, AttributeError):
-        recorded = None
+    recorded = read_build_log(SEED_DIR).get("environment")
     here = build_environment()
     other = isinstance(recorded, dict) and any(recorded.get(k) != here[k] for k in ("machine", "cpu", "blas"))
     return other, environment_differences(recorded, here)

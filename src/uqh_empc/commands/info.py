@@ -5,7 +5,6 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from pathlib import Path
 from typing import TextIO
 
 from uqh_empc.commands._common import DEFAULT_TABLES, EXIT_OK, UserError
@@ -16,22 +15,14 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print one JSON object")
 
 
-def _build_log(table_set) -> dict:
-    """The set's ``build-log.json`` (timings, solver counts, build environment), or {}."""
-    log_file = Path(table_set.path) / "build-log.json"
-    try:
-        log = json.loads(log_file.read_text(encoding="utf-8"))
-    except (OSError, ValueError):
-        return {}
-    return log if isinstance(log, dict) else {}
-
-
-def rows(table_set) -> list[dict]:
-    """One summary dict per controller (the columns of the info table)."""
+def rows(table_set, log: dict | None = None) -> list[dict]:
+    """One summary dict per controller (the columns of the info table); ``log``: the set's build log
+    (:func:`uqh_empc.tables.read_build_log`; read when omitted)."""
     from uqh_empc.export_c import resolved_bytes
     from uqh_empc.runtime.tables import embedded_bytes
+    from uqh_empc.tables import read_build_log
 
-    log = _build_log(table_set).get("controllers", {})
+    log = (read_build_log(table_set.path) if log is None else log).get("controllers", {})
     out = []
     for entry in table_set.manifest["controllers"]:
         name = f"{entry['loop']}-{entry['mode']}"
@@ -56,9 +47,9 @@ def rows(table_set) -> list[dict]:
     return out
 
 
-def print_summary(table_set, stream: TextIO) -> None:
+def print_summary(table_set, stream: TextIO, log: dict | None = None) -> None:
     """The human table of :func:`rows`, with a total line."""
-    data = rows(table_set)
+    data = rows(table_set, log)
     header = (f"{'controller':12s} {'regions':>8s} {'laws':>14s} {'nodes':>8s} {'depth':>5s} {'list':>4s} "
               f"{'tests':>6s} {'mean':>6s} {'C double':>10s} {'C float':>9s} {'+fast':>9s} {'build s':>8s}")  # fmt: skip
     print(header, file=stream)
@@ -82,19 +73,20 @@ def print_summary(table_set, stream: TextIO) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from uqh_empc.runtime.tables import TableError, load_tables
+    from uqh_empc.tables import read_build_log
 
     try:
         table_set = load_tables(args.tables)
     except TableError as exc:
         raise UserError(str(exc)) from None
+    log = read_build_log(table_set.path)
+    env = log.get("environment")
     if args.json:
-        env = _build_log(table_set).get("environment")
         print(json.dumps({"tables": str(args.tables), "sha256": table_set.sha256, "build_environment": env,
-                          "controllers": rows(table_set)}))  # fmt: skip
+                          "controllers": rows(table_set, log)}))  # fmt: skip
     else:
         print(f"table set {args.tables} (sha256 {table_set.sha256[:16]}...)")
-        env = _build_log(table_set).get("environment")
         if isinstance(env, dict):
             print(f"built on {env.get('machine')} {env.get('cpu')}, {env.get('blas')}")
-        print_summary(table_set, sys.stdout)
+        print_summary(table_set, sys.stdout, log)
     return EXIT_OK
