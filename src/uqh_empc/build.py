@@ -4,13 +4,17 @@ Per controller (a pure function of the configuration, run in any executor):
 condense -> exact mpQP solve -> sampled equivalence check against the online QP ->
 first-move reduction (unique scalar laws per input, shared hyperplanes) -> the region search
 tree (:func:`mpt.kdtree.build_region_tree`) -> the arrays of ``docs/table-format.md``.
+
+Builds run on the pinned BLAS kernels of :mod:`uqh_empc.environment` (in a worker process started
+with them where this process runs others), so a set's bytes do not depend on the x86-64 processor.
 """
 
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from concurrent.futures import Executor
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -23,13 +27,13 @@ from mpt.query_order import QueryOrderSettings, order_for_queries, sampled_tests
 from mpt.reduce import reduce_partition
 from uqh_empc import __version__
 from uqh_empc.config import Config
-from uqh_empc.environment import build_environment, environment_differences
+from uqh_empc.environment import build_environment, environment_differences, runs_pinned_blas
 from uqh_empc.loops import loop_spec
 from uqh_empc.runtime import tableformat as fmt
 
 __all__ = [
     "BuildSettings", "ControllerBuild", "BuildError", "controllers_of", "build_controller", "build_table_set",
-    "missing_controllers", "complete_table_set",
+    "missing_controllers", "complete_table_set", "pinned_executor", "build_controllers",
 ]  # fmt: skip
 
 CHECK_ERROR_TOLERANCE = 1e-7
@@ -79,7 +83,8 @@ class BuildSettings:
 
 @dataclass
 class ControllerBuild:
-    """The result of building one controller."""
+    """The result of building one controller (``environment``: the :func:`build_environment` of the
+    process that built it)."""
 
     loop: str
     mode: int
@@ -88,6 +93,7 @@ class ControllerBuild:
     timings: dict[str, float]
     check: dict[str, Any]
     solver_stats: dict[str, Any]
+    environment: dict[str, Any] = field(default_factory=dict)
 
 
 def controllers_of(config: Config) -> list[tuple[str, int]]:
@@ -178,7 +184,25 @@ def build_controller(
         "worst_case_tests": tree.worst_case_tests,
         "sampled_tests_mean": round(sampled_tests(reduced, tree), 3),
     }
-    return ControllerBuild(loop, mode, arrays, counts, timings, check, partition.stats.as_dict())
+    return ControllerBuild(loop, mode, arrays, counts, timings, check, partition.stats.as_dict(), build_environment())
+
+
+@contextmanager
+def pinned_executor(executor: Executor | None) -> Iterator[Executor | None]:
+    """``executor``, or for an in-process build (None) where this process does not run the pinned
+    BLAS kernels (:func:`uqh_empc.environment.runs_pinned_blas`) a one-worker pool that does.
+
+    Builds whose bytes matter (a table set, a check against a manifest) go through it; an
+    executor given (a process pool of :func:`uqh_empc.workers.worker_pool`, pinned itself; a Dask
+    cluster, whose workers record the kernels they ran) is used as it is.
+    """
+    if executor is not None or runs_pinned_blas():
+        yield executor
+        return
+    from uqh_empc.workers import worker_pool
+
+    with worker_pool(1) as pool:
+        yield pool
 
 
 def _arrays(reduced, tree, spec, qp) -> dict[str, np.ndarray]:
@@ -261,7 +285,8 @@ def build_table_set(
     executor : concurrent.futures.Executor, optional
         Runs the controllers in parallel (largest first); None builds them one after the other.
     on_progress : callable, optional
-        ``on_progress(loop, mode, regions, elapsed)`` (in-process builds only).
+        ``on_progress(loop, mode, regions, elapsed)`` (in-process builds only: not when an executor
+        is given or the build goes to a pinned worker, :func:`pinned_executor`).
     on_done : callable, optional
         Called with each finished :class:`ControllerBuild`.
 
@@ -277,32 +302,25 @@ def build_table_set(
     schedule = sorted(order, key=lambda c: (-_weight(config, *c), order.index(c)))
     t0 = time.perf_counter()
     results: dict[tuple[str, int], ControllerBuild] = {}
-    if executor is None:
-        for loop, mode in schedule:
-            b = build_controller(config, loop, mode, settings, on_progress)
-            results[(loop, mode)] = b
-            if on_done:
-                on_done(b)
-    else:
-        futures = {executor.submit(build_controller, config, loop, mode, settings): (loop, mode) for loop, mode in schedule}
-        from concurrent.futures import as_completed
 
-        try:
-            for future in as_completed(futures):
-                b = future.result()
-                results[futures[future]] = b
-                if on_done:
-                    on_done(b)
-        except BaseException:
-            for f in futures:
-                f.cancel()
-            raise
+    def store(b: ControllerBuild) -> None:
+        results[(b.loop, b.mode)] = b
+        if on_done:
+            on_done(b)
+
+    with pinned_executor(executor) as runner:
+        _run_builds(config, schedule, settings, runner, store, on_progress)
     builds = [results[c] for c in order]
     manifest = _manifest(config, settings, builds)
+    environment = builds[0].environment
     log = {
-        "environment": build_environment(),
+        "environment": environment,
         "total_seconds": time.perf_counter() - t0,
-        "controllers": {f"{b.loop}-{b.mode}": {"timings": b.timings, "solver": b.solver_stats} for b in builds},
+        "controllers": {
+            f"{b.loop}-{b.mode}": {"timings": b.timings, "solver": b.solver_stats}
+            | ({"environment": b.environment} if b.environment != environment else {})
+            for b in builds
+        },
     }
     files = [(fmt.data_file_name(b.loop, b.mode), npz_bytes(b.arrays)) for b in builds]
     path = write_table_set(out, manifest, files, log)
@@ -398,7 +416,7 @@ def complete_table_set(
             raise BuildError(
                 f"{b.loop}-{b.mode}: the rebuilt file differs from the manifest's sha256: the code or the "
                 f"platform's arithmetic differs from the build's (build environment -> here: "
-                f"{environment_differences(read_build_log(path).get('environment'))}); "
+                f"{environment_differences(read_build_log(path).get('environment'), b.environment)}); "
                 f"rebuild the whole set with --force"
             )
         tmp = path / f".{entry['file']}.tmp-{os.getpid()}"
@@ -414,21 +432,62 @@ def complete_table_set(
         if on_done:
             on_done(b)
 
+    with pinned_executor(executor) as runner:
+        _run_builds(config, schedule, settings, runner, store)
+    return [built[c] for c in todo]
+
+
+def build_controllers(
+    config: Config,
+    which: list[tuple[str, int]],
+    settings: BuildSettings | None = None,
+    executor: Executor | None = None,
+) -> list[ControllerBuild]:
+    """Build the controllers ``which`` on the pinned BLAS kernels (:func:`pinned_executor`).
+
+    Parameters
+    ----------
+    config : Config
+    which : list of (loop, mode)
+    settings : BuildSettings, optional
+    executor : concurrent.futures.Executor, optional
+
+    Returns
+    -------
+    list of ControllerBuild
+        In the order of ``which``.
+    """
+    settings = settings or BuildSettings()
+    done: dict[tuple[str, int], ControllerBuild] = {}
+    with pinned_executor(executor) as runner:
+        _run_builds(config, list(which), settings, runner, lambda b: done.__setitem__((b.loop, b.mode), b))
+    return [done[c] for c in which]
+
+
+def _run_builds(
+    config: Config,
+    schedule: list[tuple[str, int]],
+    settings: BuildSettings,
+    executor: Executor | None,
+    store: Callable[[ControllerBuild], None],
+    on_progress: Callable[[str, int, int, float], None] | None = None,
+) -> None:
+    """Build the controllers of ``schedule`` (in order here, or in ``executor``), each passed to
+    ``store`` as it finishes; the pending ones are cancelled when a build or ``store`` raises."""
     if executor is None:
         for loop, mode in schedule:
-            store(build_controller(config, loop, mode, settings))
-    else:
-        from concurrent.futures import as_completed
+            store(build_controller(config, loop, mode, settings, on_progress))
+        return
+    from concurrent.futures import as_completed
 
-        futures = [executor.submit(build_controller, config, loop, mode, settings) for loop, mode in schedule]
-        try:
-            for future in as_completed(futures):
-                store(future.result())
-        except BaseException:
-            for f in futures:
-                f.cancel()
-            raise
-    return [built[c] for c in todo]
+    futures = [executor.submit(build_controller, config, loop, mode, settings) for loop, mode in schedule]
+    try:
+        for future in as_completed(futures):
+            store(future.result())
+    except BaseException:
+        for f in futures:
+            f.cancel()
+        raise
 
 
 def _weight(config: Config, loop: str, mode: int) -> float:

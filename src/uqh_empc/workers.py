@@ -4,10 +4,15 @@ A :class:`concurrent.futures.ProcessPoolExecutor` worker waits on its task pipe;
 parent is killed (``SIGTERM``, ``SIGKILL``) the write end of that pipe stays open in the
 sibling workers, so they would wait forever. Each worker of :func:`worker_pool` runs a
 daemon thread that ends it once its parent process is gone.
+
+The pool's workers build tables, so they run the pinned BLAS kernels of
+:mod:`uqh_empc.environment`: where this process does not (its OpenBLAS chose other kernels when it
+was loaded), the workers are started fresh (``spawn``) with the pinning variables set.
 """
 
 from __future__ import annotations
 
+import multiprocessing
 import os
 import threading
 import time
@@ -35,7 +40,50 @@ def worker_pool(jobs: int) -> ProcessPoolExecutor:
     ----------
     jobs : int
         Number of worker processes (>= 1).
+
+    Returns
+    -------
+    concurrent.futures.ProcessPoolExecutor
+        Forked workers where this process runs the pinned BLAS kernels, else spawned ones started
+        with :func:`uqh_empc.environment.pinned_blas_variables`.
     """
+    from uqh_empc.environment import pinned_blas_variables, runs_pinned_blas
+
     if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
         raise ValueError(f"jobs must be a positive integer; got {jobs!r}")
-    return ProcessPoolExecutor(max_workers=jobs, initializer=_start_watch, initargs=(os.getpid(),))
+    if runs_pinned_blas():  # forked workers inherit this process's kernels
+        return ProcessPoolExecutor(max_workers=jobs, initializer=_start_watch, initargs=(os.getpid(),))
+    return _PinnedPool(jobs, pinned_blas_variables())
+
+
+class _PinnedPool(ProcessPoolExecutor):
+    """A spawning pool whose workers start with ``variables`` in their environment.
+
+    The variables are set in this process's environment from the pool's creation to its shutdown,
+    the time in which it starts workers (a spawned process inherits the environment; a library reads
+    them when it is loaded), and restored afterwards.
+    """
+
+    def __init__(self, jobs: int, variables: dict[str, str]) -> None:
+        self._saved = {k: os.environ.get(k) for k in variables}
+        os.environ.update(variables)
+        try:
+            super().__init__(max_workers=jobs, mp_context=multiprocessing.get_context("spawn"),
+                             initializer=_start_watch, initargs=(os.getpid(),))  # fmt: skip
+        except BaseException:
+            self._restore()
+            raise
+
+    def _restore(self) -> None:
+        for key, value in self._saved.items():
+            if value is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = value
+        self._saved = {}
+
+    def shutdown(self, wait: bool = True, *, cancel_futures: bool = False) -> None:
+        try:
+            super().shutdown(wait=wait, cancel_futures=cancel_futures)
+        finally:
+            self._restore()

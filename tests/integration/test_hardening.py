@@ -16,10 +16,10 @@ This docstring is the map of the whole deliverable: what this module tests, and 
    Covered elsewhere:
    - build-tables: unknown key, p < m and TOML syntax in --config; a missing --config file; --jobs 0;
      an unknown --executor; --complete without a set and with --force; an --out holding other content:
-     tests/build/test_build_tables_cli.py (test_bad_config_is_one_line_exit_2,
+     tests/build_tables/test_build_tables_cli.py (test_bad_config_is_one_line_exit_2,
      test_bad_flags_are_one_line_exit_2, test_complete_needs_an_existing_set_and_excludes_force,
      test_refuses_a_directory_with_other_content_unless_forced).
-   - info: a missing --tables: tests/build/test_build_tables_cli.py::test_info_prints_the_table_and_refuses_a_missing_set.
+   - info: a missing --tables: tests/build_tables/test_build_tables_cli.py::test_info_prints_the_table_and_refuses_a_missing_set.
    - export-c: a missing --tables, a directory that is not a set, a bad --precision, no --out, an --out
      that is a file, unwritable or below a file: tests/runtime/test_export_c.py (test_cli_user_errors,
      test_cli_unwritable_out_as_root).
@@ -73,7 +73,7 @@ This docstring is the map of the whole deliverable: what this module tests, and 
 4. The build under a killed worker: no partial set.
    Here: ``test_a_killed_worker_leaves_no_partial_set`` (SIGKILL of a pool worker: exit 1, one line, no
    set and no temporary directory; a previous set stays whole).
-   Covered elsewhere: tests/build/test_build_tables_cli.py::test_a_killed_build_leaves_the_previous_set_intact
+   Covered elsewhere: tests/build_tables/test_build_tables_cli.py::test_a_killed_build_leaves_the_previous_set_intact
    (SIGTERM of the main process); tests/tables/test_tables_integrity.py
    (test_replacing_a_set_is_atomic_and_an_interrupted_write_keeps_the_old_one,
    test_a_replacement_cut_between_its_renames_is_recovered).
@@ -107,7 +107,7 @@ from uqh_empc.runtime import Controller, Measurement, Status, TableError, load_t
 from uqh_empc.runtime import tableformat as fmt
 from uqh_empc.runtime.tables import manifest_checksum
 
-SMALL = Path(__file__).resolve().parents[1] / "build" / "small.toml"
+SMALL = Path(__file__).resolve().parents[1] / "build_tables" / "small.toml"
 """The small configuration of the build tests: attitude-1, altitude-1, altitude-2, built in about a second."""
 
 CLI = [sys.executable, "-m", "uqh_empc.cli"]
@@ -649,10 +649,19 @@ def test_an_overflowing_estimate_is_a_status(table_set, field):
 
 
 def _children(pid: int) -> list[int]:
+    """The pool workers among a process's children (not multiprocessing's resource tracker, which a
+    spawning pool starts too)."""
     try:
-        return [int(p) for p in Path(f"/proc/{pid}/task/{pid}/children").read_text().split()]
+        children = [int(p) for p in Path(f"/proc/{pid}/task/{pid}/children").read_text().split()]
     except OSError:
         return []
+
+    def tracker(child: int) -> bool:
+        try:
+            return b"resource_tracker" in Path(f"/proc/{child}/cmdline").read_bytes()
+        except OSError:
+            return True  # gone already
+    return [c for c in children if not tracker(c)]
 
 
 @pytest.mark.skipif(not Path(f"/proc/{os.getpid()}/task/{os.getpid()}/children").exists(), reason="needs Linux /proc")

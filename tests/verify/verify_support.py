@@ -11,7 +11,7 @@ import numpy as np
 
 from uqh_empc.runtime import tableformat as fmt
 
-SMALL = Path(__file__).resolve().parents[1] / "build" / "small.toml"
+SMALL = Path(__file__).resolve().parents[1] / "build_tables" / "small.toml"
 """The small configuration of the build tests (the whole set builds in about 2 s)."""
 
 CLI = [sys.executable, "-m", "uqh_empc.cli"]

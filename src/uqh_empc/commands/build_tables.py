@@ -18,8 +18,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", default=DEFAULT_TABLES, metavar="DIR", help=f"output directory (default {DEFAULT_TABLES})")
     parser.add_argument("--jobs", metavar="N", help="parallel controller builds (default: the number of CPUs)")
     parser.add_argument(
-        "--executor", default="local", metavar="KIND", help="local (a process pool, default) or dask://HOST:PORT"
-    )
+        "--executor", default="local", metavar="KIND",
+        help="local (a process pool, default) or dask://HOST:PORT (start the Dask workers with "
+        "OPENBLAS_CORETYPE=Haswell on x86-64: the pinned BLAS kernels of a byte-exact set)",
+    )  # fmt: skip
     parser.add_argument("--force", action="store_true", help="replace an output directory that holds other content")
     parser.add_argument(
         "--complete", action="store_true",
@@ -157,9 +159,19 @@ def run(args: argparse.Namespace) -> int:
             closer.shutdown() if hasattr(closer, "shutdown") else closer.close()
     progress.close()
     total = time.perf_counter() - progress.t0
+    _say_unpinned(builds)
     print_summary(load_tables(path), sys.stdout)
     print(f"wrote {path} in {total:.1f} s", file=sys.stderr)
     return EXIT_OK
+
+
+def _say_unpinned(builds) -> None:
+    """A warning line per distinct build environment that missed the pinned BLAS kernels."""
+    from uqh_empc.environment import unpinned_note
+
+    for note in dict.fromkeys(unpinned_note(b.environment) for b in builds):
+        if note:
+            print(f"uqh-empc build-tables: warning: {note}", file=sys.stderr)
 
 
 def _complete(config, out: Path, jobs: int, executor_kind: str) -> int:

@@ -87,6 +87,9 @@ def run(args: argparse.Namespace) -> int:
     else:
         print(f"table set {args.tables} (sha256 {table_set.sha256[:16]}...)")
         if isinstance(env, dict):
-            print(f"built on {env.get('machine')} {env.get('cpu')}, {env.get('blas')}")
+            kernels = env.get("blas_kernels")
+            cores = sorted(set(kernels.values())) if isinstance(kernels, dict) else []
+            on = f" ({'/'.join(cores)} kernels)" if cores else ""
+            print(f"built on {env.get('machine')} {env.get('cpu')}, {env.get('blas')}{on}")
         print_summary(table_set, sys.stdout, log)
     return EXIT_OK

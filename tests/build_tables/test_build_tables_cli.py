@@ -71,9 +71,14 @@ def test_rebuild_is_byte_identical(small_set, tmp_path):
     assert files_of(again) == files_of(out)
 
 
-def test_dask_local_cluster_gives_the_same_files(small_set, tmp_path):
+def test_dask_local_cluster_gives_the_same_files(small_set, tmp_path, monkeypatch):
+    """Dask workers started with the BLAS pin (as --executor's help tells) build the same files."""
+    from uqh_empc.environment import pinned_blas_variables
+
     distributed = pytest.importorskip("distributed")
     out, _ = small_set
+    for key, value in pinned_blas_variables().items():  # the workers (spawned) inherit it
+        monkeypatch.setenv(key, value)
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
         address = cluster.scheduler_address.replace("tcp://", "")
         result = run("build-tables", "--config", str(SMALL), "--out", str(tmp_path / "dask"),
@@ -237,14 +242,34 @@ def test_info_stops_quietly_when_its_reader_leaves(small_set):
 
 
 def test_the_build_log_records_the_environment_and_a_mismatch_names_it(small_set):
-    from uqh_empc.environment import build_environment, environment_differences
+    from uqh_empc.environment import PINNED_BLAS_CORE, build_environment, environment_differences, pinned_blas_variables
+    from uqh_empc.workers import worker_pool
 
     out, _ = small_set
     recorded = json.loads((out / fmt.BUILD_LOG).read_text())["environment"]
-    here = build_environment()
+    with worker_pool(1) as pool:  # a build worker's environment: the pinned kernels
+        here = pool.submit(build_environment).result()
     assert recorded == here and here["cpu"] and here["packages"]["numpy"]
+    if pinned_blas_variables() and here["blas_kernels"]:
+        assert set(here["blas_kernels"].values()) == {PINNED_BLAS_CORE}, here["blas_kernels"]
+        assert f"({PINNED_BLAS_CORE} kernels)" in run("info", "--tables", str(out)).stdout.splitlines()[1]
     assert environment_differences(recorded, here) == "the same platform and packages"
+    kernels = {**recorded, "blas_kernels": {"numpy": "Prescott"}}
+    assert environment_differences(kernels, here).startswith("blas kernels numpy: Prescott -> ")
     other = {**recorded, "cpu": "another CPU", "packages": {**recorded["packages"], "scipy": "0.0"}}
     said = environment_differences(other, here)
     assert said == f"cpu: another CPU -> {here['cpu']}; package scipy: 0.0 -> {here['packages']['scipy']}"
     assert environment_differences(None, here) == "the set records no build environment"
+
+
+def test_a_build_off_the_pinned_kernels_is_named(monkeypatch):
+    from uqh_empc import environment
+
+    monkeypatch.setattr(environment, "pinned_blas_variables", lambda: {"OPENBLAS_CORETYPE": "Haswell"})
+    note = environment.unpinned_note({"blas_kernels": {"numpy": "SkylakeX", "scipy": "Haswell"}})
+    assert note.startswith("the build ran on OpenBLAS SkylakeX kernels, not the pinned Haswell")
+    assert "OPENBLAS_CORETYPE=Haswell" in note
+    assert environment.unpinned_note({"blas_kernels": {"numpy": "Haswell"}}) is None
+    assert environment.unpinned_note({}) is None and environment.unpinned_note(None) is None
+    monkeypatch.setattr(environment, "pinned_blas_variables", dict)
+    assert environment.unpinned_note({"blas_kernels": {"numpy": "SkylakeX"}}) is None

@@ -1,8 +1,9 @@
 """The committed ``tables/seed``: rebuilding a controller gives exactly the bytes its manifest records.
 
-On the platform that built the set (processor and BLAS as its ``build-log.json`` records them); on
-another one the bytes may differ in their last bits (decision T-4) and a mismatch skips, naming the
-differences. In the default run: the altitude controllers and attitude mode 1 (whose data files are committed).
+Builds run on the pinned BLAS kernels (``uqh_empc.environment``), so on every x86-64 machine with
+them the bytes must match whatever the processor; where the kernels or the architecture differ from
+those the set's ``build-log.json`` records, the bytes may differ in their last bits (decision T-4)
+and a mismatch skips, naming the differences. In the default run: the altitude controllers and attitude mode 1 (whose data files are committed).
 All 11 controllers in a slow-marked test (about half an hour on 2 cores).
 """
 
@@ -15,7 +16,7 @@ from pathlib import Path
 import pytest
 
 import uqh_empc
-from uqh_empc.build import build_controller
+from uqh_empc.build import build_controller, build_controllers
 from uqh_empc.runtime import load_tables
 from uqh_empc.runtime import tableformat as fmt
 from uqh_empc.tables import npz_bytes
@@ -40,11 +41,11 @@ def _rebuild_matches(manifest, loop, mode):
     config = uqh_empc.seed_config()
     assert manifest["config"] == config.to_dict(), "tables/seed was built from another configuration"
     assert manifest["package_version"] == uqh_empc.__version__
-    build = build_controller(config, loop, mode)
+    (build,) = build_controllers(config, [(loop, mode)])
     blob = npz_bytes(build.arrays)
     entry = _entry(manifest, loop, mode)
     if len(blob) != entry["bytes"] or hashlib.sha256(blob).hexdigest() != entry["sha256"]:
-        other_platform, said = _platform_differences()
+        other_platform, said = _platform_differences(build.environment)
         if other_platform:  # the bytes hold per platform (docs/decisions.md T-4): nothing to compare here
             pytest.skip(f"{loop}-{mode}: tables/seed was built on another platform ({said})")
         pytest.fail(f"{loop}-{mode}: the rebuild differs from the manifest (build environment -> here: {said})")
@@ -52,15 +53,15 @@ def _rebuild_matches(manifest, loop, mode):
     return blob
 
 
-def _platform_differences() -> tuple[bool, str]:
-    """Whether this machine's processor or BLAS differ from the set's recorded build environment, and
-    every difference as text (uqh_empc.environment)."""
-    from uqh_empc.environment import build_environment, environment_differences
+def _platform_differences(here: dict) -> tuple[bool, str]:
+    """Whether the environment a rebuild ran in (``here``) has another architecture or other BLAS
+    kernels than the set's recorded build environment, and every difference as text
+    (uqh_empc.environment). The processor's model alone is no other platform: the kernels are pinned."""
+    from uqh_empc.environment import environment_differences
     from uqh_empc.tables import read_build_log
 
     recorded = read_build_log(SEED_DIR).get("environment")
-    here = build_environment()
-    other = isinstance(recorded, dict) and any(recorded.get(k) != here[k] for k in ("machine", "cpu", "blas"))
+    other = isinstance(recorded, dict) and any(recorded.get(k) != here[k] for k in ("machine", "blas_kernels"))
     return other, environment_differences(recorded, here)
 
 
