@@ -195,6 +195,12 @@ def pinned_executor(executor: Executor | None) -> Iterator[Executor | None]:
     Builds whose bytes matter (a table set, a check against a manifest) go through it; an
     executor given (a process pool of :func:`uqh_empc.workers.worker_pool`, pinned itself; a Dask
     cluster, whose workers record the kernels they ran) is used as it is.
+
+    Notes
+    -----
+    The worker is spawned, so it imports the calling script's main module as multiprocessing's
+    ``spawn`` does: a script that builds tables (or calls :func:`uqh_empc.table_cache.seed_tables`
+    on a first use) must keep its top-level work under ``if __name__ == "__main__":``.
     """
     if executor is not None or runs_pinned_blas():
         yield executor
