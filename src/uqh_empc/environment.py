@@ -74,7 +74,8 @@ def _loaded_openblas() -> list[str]:
         lines = Path("/proc/self/maps").read_text().splitlines()
     except OSError:
         return []
-    paths = {line.split(None, 5)[5] for line in lines if len(line.split(None, 5)) == 6}
+    fields = (line.split(None, 5) for line in lines)
+    paths = {f[5] for f in fields if len(f) == 6}  # address, perms, offset, dev, inode, path
     return sorted(p for p in paths if "openblas" in os.path.basename(p).lower() and ".so" in p)
 
 
