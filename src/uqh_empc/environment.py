@@ -122,9 +122,15 @@ def pinned_blas_variables() -> dict[str, str]:
         ``{"OPENBLAS_CORETYPE": "Haswell"}`` on an x86-64 processor with AVX2 and FMA, else empty (no
         pin: on other processors a set is byte-exact for the platform that built it).
     """
+    pin = _pinned_core()
+    return {} if pin is None else {"OPENBLAS_CORETYPE": pin}
+
+
+def _pinned_core() -> str | None:
+    """:data:`PINNED_BLAS_CORE` where this processor runs it (x86-64 with AVX2 and FMA), else None."""
     if platform.machine().lower() not in ("x86_64", "amd64") or not {"avx2", "fma"} <= _cpu_flags():
-        return {}
-    return {"OPENBLAS_CORETYPE": PINNED_BLAS_CORE}
+        return None
+    return PINNED_BLAS_CORE
 
 
 def runs_pinned_blas() -> bool:
@@ -134,7 +140,7 @@ def runs_pinned_blas() -> bool:
     chose them when it was loaded): builds then go to processes started with
     :func:`pinned_blas_variables`.
     """
-    pin = pinned_blas_variables().get("OPENBLAS_CORETYPE")
+    pin = _pinned_core()
     return pin is None or all(core == pin for core in blas_kernels().values())
 
 
@@ -152,7 +158,7 @@ def unpinned_note(recorded: object) -> str | None:
     str or None
         None when the build ran on the pinned kernels, no pin applies here, or nothing is known.
     """
-    pin = pinned_blas_variables().get("OPENBLAS_CORETYPE")
+    pin = _pinned_core()
     kernels = recorded.get("blas_kernels") if isinstance(recorded, dict) else None
     if pin is None or not isinstance(kernels, dict):
         return None

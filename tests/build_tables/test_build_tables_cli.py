@@ -265,11 +265,11 @@ def test_the_build_log_records_the_environment_and_a_mismatch_names_it(small_set
 def test_a_build_off_the_pinned_kernels_is_named(monkeypatch):
     from uqh_empc import environment
 
-    monkeypatch.setattr(environment, "pinned_blas_variables", lambda: {"OPENBLAS_CORETYPE": "Haswell"})
+    monkeypatch.setattr(environment, "_pinned_core", lambda: "Haswell")
     note = environment.unpinned_note({"blas_kernels": {"numpy": "SkylakeX", "scipy": "Haswell"}})
     assert note.startswith("the build ran on OpenBLAS SkylakeX kernels, not the pinned Haswell")
     assert "OPENBLAS_CORETYPE=Haswell" in note
     assert environment.unpinned_note({"blas_kernels": {"numpy": "Haswell"}}) is None
     assert environment.unpinned_note({}) is None and environment.unpinned_note(None) is None
-    monkeypatch.setattr(environment, "pinned_blas_variables", dict)
+    monkeypatch.setattr(environment, "_pinned_core", lambda: None)
     assert environment.unpinned_note({"blas_kernels": {"numpy": "SkylakeX"}}) is None

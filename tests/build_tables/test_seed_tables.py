@@ -3,8 +3,9 @@
 Builds run on the pinned BLAS kernels (``uqh_empc.environment``), so on every x86-64 machine with
 them the bytes must match whatever the processor; where the kernels or the architecture differ from
 those the set's ``build-log.json`` records, the bytes may differ in their last bits (decision T-4)
-and a mismatch skips, naming the differences. In the default run: the altitude controllers and attitude mode 1 (whose data files are committed).
-All 11 controllers in a slow-marked test (about half an hour on 2 cores).
+and a mismatch skips, naming the differences. In the default run: the altitude controllers and
+attitude mode 1 (whose data files are committed); all 11 controllers in a slow-marked test (about
+half an hour on 2 cores).
 """
 
 from __future__ import annotations

@@ -45,13 +45,13 @@ def test_a_spawned_pool_sets_the_variables_for_its_lifetime_only(monkeypatch):
 
 
 def test_this_process_is_judged_by_its_loaded_kernels(monkeypatch):
-    monkeypatch.setattr(environment, "pinned_blas_variables", lambda: {VARIABLE: "Haswell"})
+    monkeypatch.setattr(environment, "_pinned_core", lambda: "Haswell")
     monkeypatch.setattr(environment, "blas_kernels", lambda: {"numpy": "SkylakeX", "scipy": "Haswell"})
     assert environment.runs_pinned_blas() is False
     monkeypatch.setattr(environment, "blas_kernels", lambda: {"numpy": "Haswell", "scipy": "Haswell"})
     assert environment.runs_pinned_blas() is True
     monkeypatch.setattr(environment, "blas_kernels", dict)  # another BLAS than OpenBLAS: nothing to pin
     assert environment.runs_pinned_blas() is True
-    monkeypatch.setattr(environment, "pinned_blas_variables", dict)  # another processor: no pin
+    monkeypatch.setattr(environment, "_pinned_core", lambda: None)  # another processor: no pin
     monkeypatch.setattr(environment, "blas_kernels", lambda: {"numpy": "NEOVERSEN1"})
     assert environment.runs_pinned_blas() is True
