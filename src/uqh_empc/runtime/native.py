@@ -86,6 +86,12 @@ class _Controller(ctypes.Structure):
 
 _FIELDS = len(_Controller._fields_)
 
+
+class _Frame(ctypes.Structure):
+    """ctypes mirror of the shim's ``uqh_empc_native_frame`` (one per thread and controller)."""
+
+    _fields_ = [("c", ctypes.c_void_p), ("du0", ctypes.c_double * MAX_OUTPUTS), ("law", ctypes.c_int64)]
+
 # Reports the C layout of uqh_empc_controller so that the ctypes mirror is checked, not trusted.
 _SHIM = f"""
 #include <math.h>
@@ -105,14 +111,27 @@ size_t uqh_empc_native_layout(size_t *offsets, size_t n)
     return sizeof(uqh_empc_controller);
 }}
 
-/* One parameter for the Python single call, with as few ctypes arguments as possible: du0 in
- * out[0 .. n_u), the law index (int64, -1 unless OK) in the bytes of out[n_u]; OK (0) or the
- * negated status. */
-int uqh_empc_native_one(const uqh_empc_controller *c, const double *theta, double *out)
+/* The Python single call's per-thread frame: the controller, then du0 and the law index. */
+typedef struct {{
+    const uqh_empc_controller *c;
+    double du0[UQH_EMPC_MAX_OUTPUTS];
+    int64_t law; /* -1 unless OK */
+}} uqh_empc_native_frame;
+
+size_t uqh_empc_native_frame_layout(size_t *offsets)
+{{
+    offsets[0] = offsetof(uqh_empc_native_frame, du0);
+    offsets[1] = offsetof(uqh_empc_native_frame, law);
+    return sizeof(uqh_empc_native_frame);
+}}
+
+/* One parameter for the Python single call, with as few ctypes arguments as possible (each
+ * costs about 0.1 us): the results in the frame; OK (0) or the negated status. */
+int uqh_empc_native_one(uqh_empc_native_frame *f, const double *theta)
 {{
     int64_t index = -1;
-    const int r = uqh_empc_evaluate(c, theta, out, NULL, &index);
-    memcpy(out + c->n_u, &index, sizeof index);
+    const int r = uqh_empc_evaluate(f->c, theta, f->du0, NULL, &index);
+    f->law = index;
     return r;
 }}
 
@@ -224,7 +243,13 @@ def _load() -> ctypes.CDLL:
     mirror = [getattr(_Controller, name).offset for name, _ in _Controller._fields_]
     if size != ctypes.sizeof(_Controller) or list(offsets) != [*mirror, MAX_THETA, MAX_OUTPUTS]:
         raise OSError(f"{target}: the C descriptor layout does not match the ctypes mirror")
-    # int uqh_empc_native_one(desc, theta, out): OK (0) or the negated status; called without argument
+    lib.uqh_empc_native_frame_layout.restype = ctypes.c_size_t
+    lib.uqh_empc_native_frame_layout.argtypes = [ctypes.POINTER(ctypes.c_size_t)]
+    frame = (ctypes.c_size_t * 2)()
+    size = lib.uqh_empc_native_frame_layout(frame)
+    if size != ctypes.sizeof(_Frame) or list(frame) != [_Frame.du0.offset, _Frame.law.offset]:
+        raise OSError(f"{target}: the C single-call frame layout does not match the ctypes mirror")
+    # int uqh_empc_native_one(frame, theta): OK (0) or the negated status; called without argument
     # conversion (with ctypes objects and bytes only): faster than declared argtypes
     lib.uqh_empc_native_one.restype = ctypes.c_int
     # the batch through a second handle of the same library, a CDLL: its calls release the GIL,
@@ -333,10 +358,11 @@ class NativeEvaluator:
         self.n_theta, self.n_u = table.n_theta, table.n_u
         self.shape = (self.n_theta,)
 
-    def _buffers(self) -> tuple[np.ndarray, ctypes.c_int64, ctypes.c_void_p]:
-        out = np.empty(self.n_u + 1)  # du0, then the law index's bytes (uqh_empc_native_one)
-        law = ctypes.c_int64.from_buffer(out, 8 * self.n_u)  # shares out's memory (and keeps it alive)
-        buffers = (out[: self.n_u], law, ctypes.c_void_p(out.ctypes.data))
+    def _buffers(self) -> tuple[np.ndarray, _Frame, ctypes.c_void_p]:
+        """This thread's frame of the single call: ``(du0 view, frame, frame pointer)``."""
+        frame = _Frame(c=self._desc_arg.value)  # the descriptor stays alive with self
+        du0 = np.ctypeslib.as_array(frame.du0)[: self.n_u]  # shares the frame's memory (and keeps it alive)
+        buffers = (du0, frame, ctypes.c_void_p(ctypes.addressof(frame)))
         self._local.buffers = buffers
         return buffers
 
@@ -347,30 +373,30 @@ class NativeEvaluator:
         evaluator); ``law`` is the law index (a Python int: it may exceed 2^31).
         """
         try:
-            du0, law, out_arg = self._local.buffers
+            du0, frame, arg = self._local.buffers
         except AttributeError:
-            du0, law, out_arg = self._buffers()
+            du0, frame, arg = self._buffers()
         # theta goes in as bytes: ctypes passes a bytes object's buffer without a copy, and
-        # tobytes() is cheaper than filling a fixed buffer; the outputs are per-thread buffers
-        r = self._fn(self._desc_arg, theta.tobytes(), out_arg)  # OK (0) or the negated status
+        # tobytes() is cheaper than filling a fixed buffer; the results land in this thread's frame
+        r = self._fn(arg, theta.tobytes())  # OK (0) or the negated status
         if r == 0:
-            return du0.copy(), 0, law.value
+            return du0.copy(), 0, frame.law
         return np.full(self.n_u, np.nan), -r, -1
 
     def first_move_fn(self):
         """A function ``first_move(theta)``: ``du0`` at one float64 ``theta`` (NaN unless OK), None
         if ``theta`` is not of shape (n_theta,). The single call with the fewest Python steps."""
-        fn, desc, shape, local, make = self._fn, self._desc_arg, self.shape, self._local, self._buffers
+        fn, shape, local, make = self._fn, self.shape, self._local, self._buffers
         nan = np.full(self.n_u, np.nan)
 
         def first_move(theta: np.ndarray) -> np.ndarray | None:
             if theta.shape != shape:
                 return None
             try:
-                du0, _, out = local.buffers
+                du0, _, arg = local.buffers
             except AttributeError:
-                du0, _, out = make()
-            return du0.copy() if fn(desc, theta.tobytes(), out) == 0 else nan.copy()
+                du0, _, arg = make()
+            return du0.copy() if fn(arg, theta.tobytes()) == 0 else nan.copy()
 
         return first_move
 

@@ -14,6 +14,7 @@ import json
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
+from types import MappingProxyType
 from typing import Any
 
 import numpy as np
@@ -28,6 +29,7 @@ __all__ = ["TableError", "ControllerTable", "Evaluation", "TableSet", "load_tabl
 
 
 _UNSET = object()
+_NO_MODES = MappingProxyType({})  # the modes of a loop without any
 _STATUS = tuple(Status(v) for v in range(max(Status) + 1))
 
 
@@ -488,7 +490,7 @@ class TableSet:
         self.path = path
         self.manifest = manifest
         self._controllers = controllers
-        self._single: dict[tuple[str, int], Any] = {}  # (loop, mode) -> native first_move, or None
+        self._single: dict[str, dict[int, Any]] = {}  # loop -> mode -> native first_move, or None
         self._config = config_from_dict(manifest["config"], source=str(path / fmt.MANIFEST))
         self.sha256 = manifest["checksum"]
 
@@ -530,14 +532,15 @@ class TableSet:
         :meth:`ControllerTable.evaluate_one`), a batch too, in one call
         (:meth:`ControllerTable.evaluate_batch`); without it, the vectorised numpy walk.
         """
-        if type(theta) is np.ndarray and theta.dtype is _F8 and type(mode) is int:  # ints only: True == 1
-            one = self._single.get((loop, mode), _UNSET)  # the single call's short way
+        if type(mode) is int and type(theta) is np.ndarray and theta.dtype is _F8:  # ints only: True == 1
+            one = self._single.get(loop, _NO_MODES).get(mode, _UNSET)  # the single call's short way
             if one is _UNSET and (loop, mode) in self._controllers:
                 native = self._controllers[(loop, mode)]._native_evaluator()
-                one = self._single[(loop, mode)] = None if native is None else native.first_move_fn()
-            du0 = one(theta) if callable(one) else None  # None: no native path, or another shape
-            if du0 is not None:
-                return du0
+                one = self._single.setdefault(loop, {})[mode] = None if native is None else native.first_move_fn()
+            if one is not None and one is not _UNSET:
+                du0 = one(theta)  # None: another shape
+                if du0 is not None:
+                    return du0
         theta = _real_array(theta)
         table = (self._controllers.get((loop, mode)) if type(mode) is int else None) or self.controller(loop, mode)
         if theta.ndim == 1:
