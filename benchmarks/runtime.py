@@ -23,7 +23,10 @@ as an embedded build would use) against the tables exported by ``uqh-empc export
 ``--layout fast``). Timings are medians over repeats of loops over the sampled parameters; DAQP's
 internal time is the median of its ``info["solve_time"]``. Because the machine's speed drifts
 within minutes, the ratio of DAQP's internal solve to the C first move is also measured paired
-(C loop and DAQP pass in alternation, median of the per-round ratios: column "paired").
+(C loop and DAQP pass in alternation, median of the per-round ratios: column "paired"), and
+at the end the C loops of all controllers run again in interleaved rounds (column
+"interleaved rounds"), so that a fast or slow phase of the machine falls on every mode alike
+instead of on whichever modes it met in the sequential pass.
 """
 
 from __future__ import annotations
@@ -157,6 +160,30 @@ def _c_ns(lib, desc, theta: np.ndarray, reps: int, repeats: int) -> float:
     if min(times) < 0:
         raise RuntimeError("an evaluation failed in the C loop")
     return statistics.median(times)
+
+
+def _interleaved_c(lib, cases: dict, reps: int, rounds: int) -> dict:
+    """The C loops of every controller in alternation, ``rounds`` times over ``cases`` (name ->
+    ``(desc, theta)``), so that the machine's phases of speed fall on every controller alike
+    (the per-controller column times each controller once, minutes apart); each timed loop
+    follows an untimed pass over the same parameters (the caches warm, as there). Returns
+    ``{"rounds", "reps", "c_ns": name -> median over the rounds, "medians_per_round": loop ->
+    the median over its modes in each round}``."""
+    checksum = ctypes.c_double()
+    times = {name: [] for name in cases}
+    for _ in range(rounds):
+        for name, (desc, theta) in cases.items():  # a pass to warm the caches first, as in the sequential column
+            lib.bench_loop(desc, theta.shape[0], theta.ctypes.data, 1, ctypes.byref(checksum))
+            times[name].append(lib.bench_loop(desc, theta.shape[0], theta.ctypes.data, reps, ctypes.byref(checksum)))
+    if min(min(t) for t in times.values()) < 0:
+        raise RuntimeError("an evaluation failed in the C loop")
+    per_round = {}
+    for loop in ("attitude", "altitude"):
+        names = [name for name in cases if name.startswith(loop + "-")]
+        if names:
+            per_round[loop] = [statistics.median(times[name][i] for name in names) for i in range(rounds)]
+    return {"rounds": rounds, "reps": reps, "c_ns": {name: statistics.median(t) for name, t in times.items()},
+            "medians_per_round": per_round}  # fmt: skip
 
 
 def _daqp_pass(qp, theta: np.ndarray, n_u: int):
@@ -306,7 +333,7 @@ def run(args) -> dict:
         lib, exported = _build_c(table_set, work)
         if not native.available():
             print(f"warning: native path unavailable ({native.unavailable_reason()})", file=sys.stderr)
-        rows = []
+        rows, cases = [], {}
         for loop, mode in table_set.controllers:
             table = table_set.controller(loop, mode)
             lo, hi = table.arrays["theta_lo"], table.arrays["theta_hi"]
@@ -316,6 +343,7 @@ def run(args) -> dict:
             r = {"controller": f"{loop}-{mode}", "loop": loop, "mode": mode}
             # C in a C loop: the sampled parameters, and the evaluation of most tests among more samples
             r["c_ns"] = _c_ns(lib, desc, theta, args.c_reps, args.repeats)
+            cases[r["controller"]] = (desc, np.ascontiguousarray(theta))
             search = batch[: args.worst_points]
             tests = _tests_on_path(table, search)
             worst = int(np.argmax(tests))
@@ -369,6 +397,9 @@ def run(args) -> dict:
                   f"(numpy {r['numpy_batch_per_s'] / 1e6:5.2f})  "
                   f"OSQP {r['osqp_us']:7.1f} us  DAQP {r['daqp_python_us']:5.2f} us ({r['daqp_internal_us']:5.2f} internal)",
                   flush=True)  # fmt: skip
+        interleaved = _interleaved_c(lib, cases, max(1, args.c_reps // 10), 4 * args.repeats)
+        for r in rows:
+            r["c_ns_interleaved"] = interleaved["c_ns"][r["controller"]]
         rates = rng.uniform(-0.05, 0.05, size=(args.points, 2))
         mode_ns = statistics.median(lib.bench_modes(args.points, np.ascontiguousarray(rates).ctypes.data, args.c_reps)
                                     for _ in range(args.repeats))  # fmt: skip
@@ -389,6 +420,7 @@ def run(args) -> dict:
         "mode_selection_ns": mode_ns,
         "controller_step": step,
         "closed_loop_c": closed_loop,
+        "interleaved_c": interleaved,
     }
 
 
@@ -401,11 +433,14 @@ def summarise(result: dict) -> dict:
             continue
         med = {k: statistics.median(r[k] for r in rows) for k in rows[0] if isinstance(rows[0][k], (int, float)) and k != "mode"}
         med["c_ns_max"] = max(r["c_ns"] for r in rows)
+        per_round = result["interleaved_c"]["medians_per_round"][loop]
+        med["c_ns_interleaved_round_min"], med["c_ns_interleaved_round_max"] = min(per_round), max(per_round)
         med["c_ns_worst_sampled_max"] = max(r["c_ns_worst_sampled"] for r in rows)
         med["c_ns_worst_bound_max"] = max(r["c_ns_worst_bound"] for r in rows)
         med["py_native_us_max"] = max(r["py_native_us"] for r in rows)
         ratios = {
             "c_ns_vs_goal_200ns": med["c_ns"] / GOALS["c_attitude_ns"],
+            "c_ns_interleaved_vs_goal_200ns": med["c_ns_interleaved"] / GOALS["c_attitude_ns"],
             "daqp_internal_over_c": 1e3 * med["daqp_internal_us"] / med["c_ns"],
             "py_native_us_vs_goal_3us": med["py_native_us"] / GOALS["python_single_us"],
             "daqp_python_over_py_native": med["daqp_python_us"] / med["py_native_us"],
@@ -429,14 +464,14 @@ def markdown(result: dict, summary: dict) -> str:
         f"(tables sha256 {result['sha256'][:16]}..., {result['machine']['platform']}, Python {result['machine']['python']}, "
         f"{result['machine']['cpus']} CPUs, load average at the end {', '.join(f'{x:.1f}' for x in result['machine']['load_average'] or [])})",
         "",
-        "| controller | C ns | C ns worst sampled (tests) | C ns bound (tests) | Python native us | Python numpy us | "
+        "| controller | C ns | C ns, interleaved rounds | C ns worst sampled (tests) | C ns bound (tests) | Python native us | Python numpy us | "
         "batch M/s (C) | batch M/s (C, 1 thread) | batch M/s (numpy) | OSQP us | DAQP Python us | DAQP internal us | "
         "DAQP internal / C, paired | bytes double | bytes float |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in result["controllers"]:
         lines.append(
-            f"| {r['controller']} | {r['c_ns']:.1f} | {r['c_ns_worst_sampled']:.1f} ({r['tests_worst_sampled']}) | "
+            f"| {r['controller']} | {r['c_ns']:.1f} | {r['c_ns_interleaved']:.1f} | {r['c_ns_worst_sampled']:.1f} ({r['tests_worst_sampled']}) | "
             f"{r['c_ns_worst_bound']:.1f} ({r['tests_bound']}) | {r['py_native_us']:.2f} | {r['py_numpy_us']:.1f} | "
             f"{r['batch_per_s'] / 1e6:.2f} | {r['batch_1t_per_s'] / 1e6:.2f} | {r['numpy_batch_per_s'] / 1e6:.3f} | {r['osqp_us']:.0f} | {r['daqp_python_us']:.2f} | {r['daqp_internal_us']:.2f} | "
             f"{r['daqp_internal_over_c_paired']:.1f}x | {r['bytes_double']} | {r['bytes_float']} |"
@@ -465,6 +500,8 @@ def markdown(result: dict, summary: dict) -> str:
 
     goal_rows = [
         ("C first move <= 0.2 us (median over modes)", lambda s: f"{s['median']['c_ns']:.1f} ns ({s['ratios']['c_ns_vs_goal_200ns']:.2f} of the goal)"),
+        (f"C first move, the controllers in {result['interleaved_c']['rounds']} interleaved rounds (median over modes of their medians; the rounds' medians from / to)",
+         lambda s: f"{s['median']['c_ns_interleaved']:.1f} ns ({s['ratios']['c_ns_interleaved_vs_goal_200ns']:.2f} of the goal); {s['median']['c_ns_interleaved_round_min']:.1f} / {s['median']['c_ns_interleaved_round_max']:.1f} ns"),
         ("C worst case over the half-plane tests (sampled / bound)", lambda s: f"{s['median']['c_ns_worst_sampled_max']:.1f} / {s['median']['c_ns_worst_bound_max']:.1f} ns"),
         ("C >= 7x faster than DAQP's internal solve (ratio of the medians; median of the paired per-mode ratios)",
          lambda s: f"{s['ratios']['daqp_internal_over_c']:.1f}x; {s['median']['daqp_internal_over_c_paired']:.1f}x paired"),
