@@ -26,7 +26,8 @@ within minutes, the ratio of DAQP's internal solve to the C first move is also m
 (C loop and DAQP pass in alternation, median of the per-round ratios: column "paired"), and
 at the end the C loops of all controllers run again in interleaved rounds (column
 "interleaved rounds"), so that a fast or slow phase of the machine falls on every mode alike
-instead of on whichever modes it met in the sequential pass.
+instead of on whichever modes it met in the sequential pass; the build with the four-lane sums
+(``-DUQH_EMPC_SUM_LANES=4``, decision R-3) runs in the same rounds, beside the default build.
 """
 
 from __future__ import annotations
@@ -43,6 +44,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -139,18 +141,33 @@ def bench_signatures(lib: ctypes.CDLL) -> ctypes.CDLL:
     return lib
 
 
-def _build_c(table_set, work: Path) -> tuple[ctypes.CDLL, dict]:
+LANES_DEFINES = ["-DUQH_EMPC_SUM_LANES=4"]
+"""The build option timed beside the default build in the interleaved rounds (decision R-3)."""
+
+
+def _build_c(table_set, work: Path) -> tuple[ctypes.CDLL, ctypes.CDLL, dict]:
+    """The benchmark library over the exported tables: the default build and the four-lane one
+    (the table data compiled once, shared by both)."""
     from uqh_empc.export_c import export_c
 
     cc = shutil.which(os.environ.get("CC") or "cc")
     if cc is None:
         raise SystemExit("benchmarks/runtime.py needs a C compiler (cc)")
     report = export_c(table_set, work / "tables", "double")
-    sources = [str(RUNTIME / "uqh_empc.c"), str(BENCH_C), *sorted(str(p) for p in (work / "tables").glob("uqh_empc_*.c"))]
-    lib_path = work / "libbench.so"
-    subprocess.run([cc, *C_FLAGS, f"-I{RUNTIME}", f"-I{work / 'tables'}", *sources, "-o", str(lib_path)], check=True)
-    lib = bench_signatures(ctypes.CDLL(str(lib_path)))
-    return lib, {(c.loop, c.mode): c for c in report.controllers}
+    include = [f"-I{RUNTIME}", f"-I{work / 'tables'}"]
+    data = sorted((work / "tables").glob("uqh_empc_*.c"))
+    objects = [work / (src.stem + ".o") for src in data]
+    compile_flags = [flag for flag in C_FLAGS if flag != "-shared"]
+    with ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:
+        list(pool.map(lambda pair: subprocess.run([cc, *compile_flags, *include, "-c", str(pair[0]), "-o", str(pair[1])],
+                                                  check=True), zip(data, objects)))  # fmt: skip
+    libs = []
+    for name, defines in (("default", []), ("lanes", LANES_DEFINES)):
+        lib_path = work / f"libbench-{name}.so"
+        subprocess.run([cc, *C_FLAGS, *defines, *include, str(RUNTIME / "uqh_empc.c"), str(BENCH_C), *map(str, objects),
+                        "-o", str(lib_path)], check=True)  # fmt: skip
+        libs.append(bench_signatures(ctypes.CDLL(str(lib_path))))
+    return libs[0], libs[1], {(c.loop, c.mode): c for c in report.controllers}
 
 
 def _c_ns(lib, desc, theta: np.ndarray, reps: int, repeats: int) -> float:
@@ -162,28 +179,39 @@ def _c_ns(lib, desc, theta: np.ndarray, reps: int, repeats: int) -> float:
     return statistics.median(times)
 
 
-def _interleaved_c(lib, cases: dict, reps: int, rounds: int) -> dict:
-    """The C loops of every controller in alternation, ``rounds`` times over ``cases`` (name ->
-    ``(desc, theta)``), so that the machine's phases of speed fall on every controller alike
-    (the per-controller column times each controller once, minutes apart); each timed loop
-    follows an untimed pass over the same parameters (the caches warm, as there). Returns
-    ``{"rounds", "reps", "c_ns": name -> median over the rounds, "medians_per_round": loop ->
-    the median over its modes in each round}``."""
+def _interleaved_c(builds: dict, cases: dict, reps: int, rounds: int) -> dict:
+    """The C loops of every controller and build in alternation, ``rounds`` times (``builds``: name
+    -> library; ``cases``: controller name -> ``(loop, mode, theta)``), so that the machine's phases
+    of speed fall on every controller and build alike (the per-controller column times each
+    controller once, minutes apart); each timed loop follows an untimed pass over the same
+    parameters (the caches warm, as there). Returns ``{"rounds", "reps", "c_ns": build -> name ->
+    median over the rounds, "medians_per_round": build -> loop -> the median over its modes in each
+    round, "ratio_to_first": build -> name -> median of the per-round ratios to the first build}``."""
     checksum = ctypes.c_double()
-    times = {name: [] for name in cases}
+    descs = {b: {name: lib.bench_controller(0 if loop == "attitude" else 1, mode) for name, (loop, mode, _) in cases.items()}
+             for b, lib in builds.items()}  # fmt: skip
+    times = {b: {name: [] for name in cases} for b in builds}
     for _ in range(rounds):
-        for name, (desc, theta) in cases.items():  # a pass to warm the caches first, as in the sequential column
-            lib.bench_loop(desc, theta.shape[0], theta.ctypes.data, 1, ctypes.byref(checksum))
-            times[name].append(lib.bench_loop(desc, theta.shape[0], theta.ctypes.data, reps, ctypes.byref(checksum)))
-    if min(min(t) for t in times.values()) < 0:
+        for name, (_, _, theta) in cases.items():
+            for b, lib in builds.items():
+                desc = descs[b][name]
+                lib.bench_loop(desc, theta.shape[0], theta.ctypes.data, 1, ctypes.byref(checksum))  # warm
+                times[b][name].append(lib.bench_loop(desc, theta.shape[0], theta.ctypes.data, reps, ctypes.byref(checksum)))
+    if min(min(t) for per in times.values() for t in per.values()) < 0:
         raise RuntimeError("an evaluation failed in the C loop")
-    per_round = {}
-    for loop in ("attitude", "altitude"):
-        names = [name for name in cases if name.startswith(loop + "-")]
-        if names:
-            per_round[loop] = [statistics.median(times[name][i] for name in names) for i in range(rounds)]
-    return {"rounds": rounds, "reps": reps, "c_ns": {name: statistics.median(t) for name, t in times.items()},
-            "medians_per_round": per_round}  # fmt: skip
+    first = next(iter(builds))
+    per_round: dict = {}
+    for b in builds:
+        per_round[b] = {}
+        for loop in ("attitude", "altitude"):
+            names = [name for name in cases if name.startswith(loop + "-")]
+            if names:
+                per_round[b][loop] = [statistics.median(times[b][name][i] for name in names) for i in range(rounds)]
+    return {"rounds": rounds, "reps": reps,
+            "c_ns": {b: {name: statistics.median(t) for name, t in per.items()} for b, per in times.items()},
+            "medians_per_round": per_round,
+            "ratio_to_first": {b: {name: statistics.median(x / y for x, y in zip(times[b][name], times[first][name]))
+                                   for name in cases} for b in builds}}  # fmt: skip
 
 
 def _daqp_pass(qp, theta: np.ndarray, n_u: int):
@@ -330,7 +358,7 @@ def run(args) -> dict:
     rng = np.random.default_rng(args.seed)
     work = Path(tempfile.mkdtemp(prefix="uqh-empc-bench-"))
     try:
-        lib, exported = _build_c(table_set, work)
+        lib, lanes_lib, exported = _build_c(table_set, work)
         if not native.available():
             print(f"warning: native path unavailable ({native.unavailable_reason()})", file=sys.stderr)
         rows, cases = [], {}
@@ -343,7 +371,7 @@ def run(args) -> dict:
             r = {"controller": f"{loop}-{mode}", "loop": loop, "mode": mode}
             # C in a C loop: the sampled parameters, and the evaluation of most tests among more samples
             r["c_ns"] = _c_ns(lib, desc, theta, args.c_reps, args.repeats)
-            cases[r["controller"]] = (desc, np.ascontiguousarray(theta))
+            cases[r["controller"]] = (loop, mode, np.ascontiguousarray(theta))
             search = batch[: args.worst_points]
             tests = _tests_on_path(table, search)
             worst = int(np.argmax(tests))
@@ -397,9 +425,12 @@ def run(args) -> dict:
                   f"(numpy {r['numpy_batch_per_s'] / 1e6:5.2f})  "
                   f"OSQP {r['osqp_us']:7.1f} us  DAQP {r['daqp_python_us']:5.2f} us ({r['daqp_internal_us']:5.2f} internal)",
                   flush=True)  # fmt: skip
-        interleaved = _interleaved_c(lib, cases, max(1, args.c_reps // 10), 4 * args.repeats)
+        interleaved = _interleaved_c({"default": lib, "lanes": lanes_lib}, cases, max(1, args.c_reps // 10),
+                                     4 * args.repeats)  # fmt: skip
         for r in rows:
-            r["c_ns_interleaved"] = interleaved["c_ns"][r["controller"]]
+            r["c_ns_interleaved"] = interleaved["c_ns"]["default"][r["controller"]]
+            r["c_ns_lanes_interleaved"] = interleaved["c_ns"]["lanes"][r["controller"]]
+            r["lanes_over_default"] = interleaved["ratio_to_first"]["lanes"][r["controller"]]
         rates = rng.uniform(-0.05, 0.05, size=(args.points, 2))
         mode_ns = statistics.median(lib.bench_modes(args.points, np.ascontiguousarray(rates).ctypes.data, args.c_reps)
                                     for _ in range(args.repeats))  # fmt: skip
@@ -433,14 +464,16 @@ def summarise(result: dict) -> dict:
             continue
         med = {k: statistics.median(r[k] for r in rows) for k in rows[0] if isinstance(rows[0][k], (int, float)) and k != "mode"}
         med["c_ns_max"] = max(r["c_ns"] for r in rows)
-        per_round = result["interleaved_c"]["medians_per_round"][loop]
-        med["c_ns_interleaved_round_min"], med["c_ns_interleaved_round_max"] = min(per_round), max(per_round)
+        for build, key in (("default", "c_ns_interleaved"), ("lanes", "c_ns_lanes_interleaved")):
+            per_round = result["interleaved_c"]["medians_per_round"][build][loop]
+            med[f"{key}_round_min"], med[f"{key}_round_max"] = min(per_round), max(per_round)
         med["c_ns_worst_sampled_max"] = max(r["c_ns_worst_sampled"] for r in rows)
         med["c_ns_worst_bound_max"] = max(r["c_ns_worst_bound"] for r in rows)
         med["py_native_us_max"] = max(r["py_native_us"] for r in rows)
         ratios = {
             "c_ns_vs_goal_200ns": med["c_ns"] / GOALS["c_attitude_ns"],
             "c_ns_interleaved_vs_goal_200ns": med["c_ns_interleaved"] / GOALS["c_attitude_ns"],
+            "c_ns_lanes_interleaved_vs_goal_200ns": med["c_ns_lanes_interleaved"] / GOALS["c_attitude_ns"],
             "daqp_internal_over_c": 1e3 * med["daqp_internal_us"] / med["c_ns"],
             "py_native_us_vs_goal_3us": med["py_native_us"] / GOALS["python_single_us"],
             "daqp_python_over_py_native": med["daqp_python_us"] / med["py_native_us"],
@@ -464,14 +497,14 @@ def markdown(result: dict, summary: dict) -> str:
         f"(tables sha256 {result['sha256'][:16]}..., {result['machine']['platform']}, Python {result['machine']['python']}, "
         f"{result['machine']['cpus']} CPUs, load average at the end {', '.join(f'{x:.1f}' for x in result['machine']['load_average'] or [])})",
         "",
-        "| controller | C ns | C ns, interleaved rounds | C ns worst sampled (tests) | C ns bound (tests) | Python native us | Python numpy us | "
+        "| controller | C ns | C ns, interleaved rounds | C ns, 4 lanes, interleaved (ratio) | C ns worst sampled (tests) | C ns bound (tests) | Python native us | Python numpy us | "
         "batch M/s (C) | batch M/s (C, 1 thread) | batch M/s (numpy) | OSQP us | DAQP Python us | DAQP internal us | "
         "DAQP internal / C, paired | bytes double | bytes float |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in result["controllers"]:
         lines.append(
-            f"| {r['controller']} | {r['c_ns']:.1f} | {r['c_ns_interleaved']:.1f} | {r['c_ns_worst_sampled']:.1f} ({r['tests_worst_sampled']}) | "
+            f"| {r['controller']} | {r['c_ns']:.1f} | {r['c_ns_interleaved']:.1f} | {r['c_ns_lanes_interleaved']:.1f} ({r['lanes_over_default']:.3f}) | {r['c_ns_worst_sampled']:.1f} ({r['tests_worst_sampled']}) | "
             f"{r['c_ns_worst_bound']:.1f} ({r['tests_bound']}) | {r['py_native_us']:.2f} | {r['py_numpy_us']:.1f} | "
             f"{r['batch_per_s'] / 1e6:.2f} | {r['batch_1t_per_s'] / 1e6:.2f} | {r['numpy_batch_per_s'] / 1e6:.3f} | {r['osqp_us']:.0f} | {r['daqp_python_us']:.2f} | {r['daqp_internal_us']:.2f} | "
             f"{r['daqp_internal_over_c_paired']:.1f}x | {r['bytes_double']} | {r['bytes_float']} |"
@@ -502,6 +535,8 @@ def markdown(result: dict, summary: dict) -> str:
         ("C first move <= 0.2 us (median over modes)", lambda s: f"{s['median']['c_ns']:.1f} ns ({s['ratios']['c_ns_vs_goal_200ns']:.2f} of the goal)"),
         (f"C first move, the controllers in {result['interleaved_c']['rounds']} interleaved rounds (median over modes of their medians; the rounds' medians from / to)",
          lambda s: f"{s['median']['c_ns_interleaved']:.1f} ns ({s['ratios']['c_ns_interleaved_vs_goal_200ns']:.2f} of the goal); {s['median']['c_ns_interleaved_round_min']:.1f} / {s['median']['c_ns_interleaved_round_max']:.1f} ns"),
+        ("the same, the build with UQH_EMPC_SUM_LANES=4 (decision R-3; median of the per-mode paired ratios to the default build)",
+         lambda s: f"{s['median']['c_ns_lanes_interleaved']:.1f} ns ({s['ratios']['c_ns_lanes_interleaved_vs_goal_200ns']:.2f} of the goal); {s['median']['c_ns_lanes_interleaved_round_min']:.1f} / {s['median']['c_ns_lanes_interleaved_round_max']:.1f} ns; {s['median']['lanes_over_default']:.3f}"),
         ("C worst case over the half-plane tests (sampled / bound)", lambda s: f"{s['median']['c_ns_worst_sampled_max']:.1f} / {s['median']['c_ns_worst_bound_max']:.1f} ns"),
         ("C >= 7x faster than DAQP's internal solve (ratio of the medians; median of the paired per-mode ratios)",
          lambda s: f"{s['ratios']['daqp_internal_over_c']:.1f}x; {s['median']['daqp_internal_over_c_paired']:.1f}x paired"),

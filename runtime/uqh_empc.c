@@ -100,6 +100,107 @@ static int uqh_empc_descriptor_ok(const uqh_empc_controller *c)
     return uqh_empc_finite(c->box_tol) && c->box_tol >= (uqh_empc_real)0 && uqh_empc_finite(c->list_tol);
 }
 
+#ifdef UQH_EMPC_SUM_LANES
+#if UQH_EMPC_SUM_LANES != 4
+#error "UQH_EMPC_SUM_LANES: only 4 lanes are implemented"
+#endif
+/* sum_{i<n} a[i] * t[i] in four lanes (UQH_EMPC_SUM_LANES=4): lane k sums the terms i = k mod 4
+ * left to right, the sum is (s0 + s1) + (s2 + s3), lanes without terms left out (n < 4: left to
+ * right). Four chains of additions a quarter as long as one, so that a decision that depends on
+ * the sum is known sooner. One jump on n into a written-out sum per n (C evaluates + from left
+ * to right and, without -ffast-math, keeps the grouping written here); a loop beyond 16. */
+#define UQH_EMPC_T(i) ((uqh_empc_real)a[i] * t[i])
+#define UQH_EMPC_LANES(s0, s1, s2, s3) (((s0) + (s1)) + ((s2) + (s3)))
+static inline uqh_empc_real uqh_empc_dot(const uqh_empc_store *a, const uqh_empc_real *t, int32_t n)
+{
+    uqh_empc_real s[4];
+    int32_t i;
+    switch (n) {
+    case 1:
+        return UQH_EMPC_T(0);
+    case 2:
+        return UQH_EMPC_T(0) + UQH_EMPC_T(1);
+    case 3:
+        return (UQH_EMPC_T(0) + UQH_EMPC_T(1)) + UQH_EMPC_T(2);
+    case 4:
+        return UQH_EMPC_LANES(UQH_EMPC_T(0),
+                              UQH_EMPC_T(1),
+                              UQH_EMPC_T(2),
+                              UQH_EMPC_T(3));
+    case 5:
+        return UQH_EMPC_LANES(UQH_EMPC_T(0) + UQH_EMPC_T(4),
+                              UQH_EMPC_T(1),
+                              UQH_EMPC_T(2),
+                              UQH_EMPC_T(3));
+    case 6:
+        return UQH_EMPC_LANES(UQH_EMPC_T(0) + UQH_EMPC_T(4),
+                              UQH_EMPC_T(1) + UQH_EMPC_T(5),
+                              UQH_EMPC_T(2),
+                              UQH_EMPC_T(3));
+    case 7:
+        return UQH_EMPC_LANES(UQH_EMPC_T(0) + UQH_EMPC_T(4),
+                              UQH_EMPC_T(1) + UQH_EMPC_T(5),
+                              UQH_EMPC_T(2) + UQH_EMPC_T(6),
+                              UQH_EMPC_T(3));
+    case 8:
+        return UQH_EMPC_LANES(UQH_EMPC_T(0) + UQH_EMPC_T(4),
+                              UQH_EMPC_T(1) + UQH_EMPC_T(5),
+                              UQH_EMPC_T(2) + UQH_EMPC_T(6),
+                              UQH_EMPC_T(3) + UQH_EMPC_T(7));
+    case 9:
+        return UQH_EMPC_LANES(UQH_EMPC_T(0) + UQH_EMPC_T(4) + UQH_EMPC_T(8),
+                              UQH_EMPC_T(1) + UQH_EMPC_T(5),
+                              UQH_EMPC_T(2) + UQH_EMPC_T(6),
+                              UQH_EMPC_T(3) + UQH_EMPC_T(7));
+    case 10:
+        return UQH_EMPC_LANES(UQH_EMPC_T(0) + UQH_EMPC_T(4) + UQH_EMPC_T(8),
+                              UQH_EMPC_T(1) + UQH_EMPC_T(5) + UQH_EMPC_T(9),
+                              UQH_EMPC_T(2) + UQH_EMPC_T(6),
+                              UQH_EMPC_T(3) + UQH_EMPC_T(7));
+    case 11:
+        return UQH_EMPC_LANES(UQH_EMPC_T(0) + UQH_EMPC_T(4) + UQH_EMPC_T(8),
+                              UQH_EMPC_T(1) + UQH_EMPC_T(5) + UQH_EMPC_T(9),
+                              UQH_EMPC_T(2) + UQH_EMPC_T(6) + UQH_EMPC_T(10),
+                              UQH_EMPC_T(3) + UQH_EMPC_T(7));
+    case 12:
+        return UQH_EMPC_LANES(UQH_EMPC_T(0) + UQH_EMPC_T(4) + UQH_EMPC_T(8),
+                              UQH_EMPC_T(1) + UQH_EMPC_T(5) + UQH_EMPC_T(9),
+                              UQH_EMPC_T(2) + UQH_EMPC_T(6) + UQH_EMPC_T(10),
+                              UQH_EMPC_T(3) + UQH_EMPC_T(7) + UQH_EMPC_T(11));
+    case 13:
+        return UQH_EMPC_LANES(UQH_EMPC_T(0) + UQH_EMPC_T(4) + UQH_EMPC_T(8) + UQH_EMPC_T(12),
+                              UQH_EMPC_T(1) + UQH_EMPC_T(5) + UQH_EMPC_T(9),
+                              UQH_EMPC_T(2) + UQH_EMPC_T(6) + UQH_EMPC_T(10),
+                              UQH_EMPC_T(3) + UQH_EMPC_T(7) + UQH_EMPC_T(11));
+    case 14:
+        return UQH_EMPC_LANES(UQH_EMPC_T(0) + UQH_EMPC_T(4) + UQH_EMPC_T(8) + UQH_EMPC_T(12),
+                              UQH_EMPC_T(1) + UQH_EMPC_T(5) + UQH_EMPC_T(9) + UQH_EMPC_T(13),
+                              UQH_EMPC_T(2) + UQH_EMPC_T(6) + UQH_EMPC_T(10),
+                              UQH_EMPC_T(3) + UQH_EMPC_T(7) + UQH_EMPC_T(11));
+    case 15:
+        return UQH_EMPC_LANES(UQH_EMPC_T(0) + UQH_EMPC_T(4) + UQH_EMPC_T(8) + UQH_EMPC_T(12),
+                              UQH_EMPC_T(1) + UQH_EMPC_T(5) + UQH_EMPC_T(9) + UQH_EMPC_T(13),
+                              UQH_EMPC_T(2) + UQH_EMPC_T(6) + UQH_EMPC_T(10) + UQH_EMPC_T(14),
+                              UQH_EMPC_T(3) + UQH_EMPC_T(7) + UQH_EMPC_T(11));
+    case 16:
+        return UQH_EMPC_LANES(UQH_EMPC_T(0) + UQH_EMPC_T(4) + UQH_EMPC_T(8) + UQH_EMPC_T(12),
+                              UQH_EMPC_T(1) + UQH_EMPC_T(5) + UQH_EMPC_T(9) + UQH_EMPC_T(13),
+                              UQH_EMPC_T(2) + UQH_EMPC_T(6) + UQH_EMPC_T(10) + UQH_EMPC_T(14),
+                              UQH_EMPC_T(3) + UQH_EMPC_T(7) + UQH_EMPC_T(11) + UQH_EMPC_T(15));
+    default:
+        break;
+    }
+    for (i = 0; i < 4; ++i) {
+        s[i] = UQH_EMPC_T(i);
+    }
+    for (i = 4; i < n; ++i) {
+        s[i & 3] += UQH_EMPC_T(i);
+    }
+    return UQH_EMPC_LANES(s[0], s[1], s[2], s[3]);
+}
+#undef UQH_EMPC_T
+#undef UQH_EMPC_LANES
+#else
 /* sum_{i<n} a[i] * t[i], left to right.
  *
  * For n <= 16 the terms 1 .. n-1 are a written-out run entered by one jump on n (case n - 1
@@ -171,6 +272,7 @@ static inline uqh_empc_real uqh_empc_dot(const uqh_empc_store *a, const uqh_empc
     }
     return s;
 }
+#endif /* UQH_EMPC_SUM_LANES */
 
 /* Span [lo, hi) of offsets o[i], o[i+1] inside [0, length], or 0. */
 static int uqh_empc_span(const int32_t *o, int32_t i, int32_t length, int32_t *lo, int32_t *hi)

@@ -24,6 +24,13 @@
  *   UQH_EMPC_MAX_OUTPUTS     largest n_u of a descriptor (default 4)
  *   UQH_EMPC_MAX_RATE_CELLS  largest number of rate cells per axis of the attitude
  *                            switching grid (default 8)
+ *   UQH_EMPC_SUM_LANES       4: every dot product in four lanes (lane k sums the terms
+ *                            i = k mod 4 left to right, then (s0 + s1) + (s2 + s3)) instead
+ *                            of the contract's left-to-right sum: shorter chains of
+ *                            additions, 6-10 % faster first moves on the attitude modes of an
+ *                            AMD Zen 4 (benchmarks/BENCHMARKS.md); results equal to the default
+ *                            build within rounding (the same region except within rounding of
+ *                            a split or facet), bit for bit only with a reference in the same order
  * Do not compile with -ffast-math (or -ffinite-math-only): the finiteness test and the
  * operation order rely on IEEE semantics. Use -ffp-contract=off for results equal to
  * the contract's reference bit for bit (no fused multiply-add).
@@ -38,7 +45,8 @@
 extern "C" {
 #endif
 
-/* 5.1: the tree walk takes one level per step, its decision a branch that a predicting
+/* 5.2: the build option UQH_EMPC_SUM_LANES=4 (four-lane dot products); the default build is 5.1's.
+ * 5.1: the tree walk takes one level per step, its decision a branch that a predicting
  * processor runs ahead of (5.0 formed a node's and both children's splits together and took the
  * first of the two decisions without a branch: a chain of dependent loads and sums per step);
  * the dot products enter a written-out run of terms by one jump on n; the finiteness test, the
@@ -58,7 +66,7 @@ extern "C" {
  * 3.0: uqh_empc_evaluate returns the status and writes the (int64) law index to an
  * out-parameter (2.x returned the law index as an int, limited to 2^31 - 1). */
 #define UQH_EMPC_VERSION_MAJOR 5
-#define UQH_EMPC_VERSION_MINOR 1
+#define UQH_EMPC_VERSION_MINOR 2
 /** Table-format schema the evaluator implements (docs/table-format.md). */
 #define UQH_EMPC_SCHEMA 3
 

@@ -38,6 +38,7 @@ PRECISIONS = {
     "float-compute": (["-DUQH_EMPC_USE_FLOAT"], "double"),
     "float-storage": (["-DUQH_EMPC_STORAGE_FLOAT"], "float"),
     "float": (["-DUQH_EMPC_USE_FLOAT", "-DUQH_EMPC_STORAGE_FLOAT"], "float"),
+    "double-lanes": (["-DUQH_EMPC_SUM_LANES=4"], "double"),
 }
 
 
@@ -186,8 +187,26 @@ def radix(table) -> np.ndarray:
 # -- the contract in its operation order (docs/table-format.md, "Point location") ----------
 
 
-def reference_scalar(table, theta) -> tuple[int, list[float], list[int], int]:
-    """The contract's point location for one parameter, in Python floats, operation for operation.
+def lane_sum(terms: list, lanes: int = 1):
+    """The C runtime's sum of the products ``terms`` (Python floats or elementwise numpy arrays):
+    left to right (``lanes`` 1, the contract), or as a build with ``UQH_EMPC_SUM_LANES=4`` sums
+    (``lanes`` 4): lane k the terms i = k mod 4 left to right, then (s0 + s1) + (s2 + s3); fewer
+    than 4 terms left to right."""
+    if lanes == 1 or len(terms) < 4:
+        s = terms[0]
+        for x in terms[1:]:
+            s = s + x
+        return s
+    assert lanes == 4, lanes
+    s = list(terms[:4])
+    for i in range(4, len(terms)):
+        s[i % 4] = s[i % 4] + terms[i]
+    return (s[0] + s[1]) + (s[2] + s[3])
+
+
+def reference_scalar(table, theta, lanes: int = 1) -> tuple[int, list[float], list[int], int]:
+    """The contract's point location for one parameter, in Python floats, operation for operation
+    (the sums as :func:`lane_sum` with ``lanes``).
 
     Returns (law index or negated status, du0, per-output laws, region (-1 on failure)).
     """
@@ -202,10 +221,7 @@ def reference_scalar(table, theta) -> tuple[int, list[float], list[int], int]:
         return -2, [], [], -1
 
     def dot(row: list[float]) -> float:
-        s = row[0] * t[0]
-        for i in range(1, n):
-            s += row[i] * t[i]
-        return s
+        return lane_sum([row[i] * t[i] for i in range(n)], lanes)
 
     def worst(e: int) -> float:  # the largest violation of the rows list entry e tests
         r, mask = int(a["list_regions"][e]), int(a["list_masks"][e])
@@ -241,12 +257,9 @@ def reference_scalar(table, theta) -> tuple[int, list[float], list[int], int]:
     return int(np.dot(laws, radix(table))), du0, laws, region
 
 
-def _dot_gather(M: np.ndarray, rows: np.ndarray, t: np.ndarray, points: np.ndarray) -> np.ndarray:
-    """``sum_i M[rows, i] * t[points, i]`` left to right (elementwise numpy: the contract's roundings)."""
-    s = M[rows, 0] * t[points, 0]
-    for i in range(1, t.shape[1]):
-        s = s + M[rows, i] * t[points, i]
-    return s
+def _dot_gather(M: np.ndarray, rows: np.ndarray, t: np.ndarray, points: np.ndarray, lanes: int) -> np.ndarray:
+    """``sum_i M[rows, i] * t[points, i]`` as :func:`lane_sum` (elementwise numpy: the C roundings)."""
+    return lane_sum([M[rows, i] * t[points, i] for i in range(t.shape[1])], lanes)
 
 
 def _segments(starts: np.ndarray, counts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -256,7 +269,7 @@ def _segments(starts: np.ndarray, counts: np.ndarray) -> tuple[np.ndarray, np.nd
     return seg, starts[seg] + np.arange(seg.size) - first[seg]
 
 
-def _pick_lists(table, t: np.ndarray, lists: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _pick_lists(table, t: np.ndarray, lists: np.ndarray, lanes: int) -> tuple[np.ndarray, np.ndarray]:
     """Region and decision margin of the list leaves ``lists`` (P,) at ``t`` (P, n), vectorised.
 
     Margin: the smallest |largest violation - list tolerance| of the regions checked up to the
@@ -280,7 +293,7 @@ def _pick_lists(table, t: np.ndarray, lists: np.ndarray) -> tuple[np.ndarray, np
         pair, q = _segments(r0, a["region_offsets"][cand + 1] - r0)  # one element per (point, region row)
         ref = a["region_rows"][q].astype(np.int64)
         h = np.abs(ref) - 1
-        s = _dot_gather(a["hyperplanes"], h, t, live[pair])
+        s = _dot_gather(a["hyperplanes"], h, t, live[pair], lanes)
         b = a["hyperplanes"][h, -1]
         v = np.where(ref > 0, s - b, b - s)
         local = q - r0[pair]  # the row's index in its region: tested if >= 32 or its mask bit is set
@@ -302,7 +315,7 @@ def _pick_lists(table, t: np.ndarray, lists: np.ndarray) -> tuple[np.ndarray, np
     return chosen, margin
 
 
-def reference_ordered(table, theta: np.ndarray, chunk: int = 20_000):
+def reference_ordered(table, theta: np.ndarray, chunk: int = 20_000, lanes: int = 1):
     """:func:`reference_scalar` vectorised over a batch (elementwise numpy: the same roundings).
 
     Returns (result (P,), du0 (P, u) NaN on failure, laws (P, u), region (P,), margin (P,)),
@@ -332,7 +345,7 @@ def reference_ordered(table, theta: np.ndarray, chunk: int = 20_000):
         live = np.flatnonzero(h >= 0)
         if live.size == 0:
             break
-        s = _dot_gather(a["tree_hp"], h[live], tt, live)
+        s = _dot_gather(a["tree_hp"], h[live], tt, live, lanes)
         c = a["tree_hp"][h[live], n]
         margin[ok[live]] = np.minimum(margin[ok[live]], np.abs(s - c))
         node[live] = a["node_next"][node[live]] + np.where(s <= c, 0, 1)
@@ -341,14 +354,14 @@ def reference_ordered(table, theta: np.ndarray, chunk: int = 20_000):
     at_list = np.flatnonzero(a["node_hp"][node] == LIST_LEAF)
     for k in range(0, at_list.size, chunk):
         idx = at_list[k : k + chunk]
-        reg[idx], m = _pick_lists(table, tt[idx], reg[idx])
+        reg[idx], m = _pick_lists(table, tt[idx], reg[idx], lanes)
         margin[ok[idx]] = np.minimum(margin[ok[idx]], m)
     region[ok] = reg
     all_points = np.arange(ok.size)
     for j in range(u):
         law = a["region_law"][reg, j].astype(np.int64)
         rows = a["law_offsets"][j] + law
-        du0[ok, j] = _dot_gather(a["laws"], rows, tt, all_points) + a["laws"][rows, n]
+        du0[ok, j] = _dot_gather(a["laws"], rows, tt, all_points, lanes) + a["laws"][rows, n]
         laws[ok, j] = law
     result[ok] = laws[ok] @ radix(table)
     return result, du0, laws, region, margin

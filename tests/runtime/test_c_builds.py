@@ -294,6 +294,19 @@ def test_wrong_storage_setting_stops_the_build(cc, exports, tmp_path):
         assert proc.returncode != 0 and message in proc.stderr
 
 
+def test_sum_lanes_setting(cc, tmp_path):
+    """``UQH_EMPC_SUM_LANES=4`` builds strict as C99 and as C++ (its results: test_c_evaluate's
+    test_four_lane_sums); another lane count stops the build."""
+    run([cc, *STRICT, "-DUQH_EMPC_SUM_LANES=4", f"-I{RUNTIME}", "-c", str(SOURCE), "-o", str(tmp_path / "lanes.o")])
+    cxx = shutil.which("c++")
+    if cxx is not None:
+        run([cxx, "-x", "c++", "-std=c++17", "-Wall", "-Wextra", "-Werror", "-pedantic", "-DUQH_EMPC_SUM_LANES=4",
+             f"-I{RUNTIME}", "-c", str(SOURCE), "-o", str(tmp_path / "lanes-cpp.o")])  # fmt: skip
+    proc = subprocess.run([cc, *STRICT, "-DUQH_EMPC_SUM_LANES=2", f"-I{RUNTIME}", "-c", str(SOURCE), "-o",
+                           str(tmp_path / "x.o")], capture_output=True, text=True)  # fmt: skip
+    assert proc.returncode != 0 and "only 4 lanes are implemented" in proc.stderr
+
+
 def _sanitizer_available(cc, tmp_path) -> bool:
     probe = tmp_path / "probe.c"
     probe.write_text("int main(void) { return 0; }\n")

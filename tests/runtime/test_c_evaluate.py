@@ -23,6 +23,8 @@ N_RANDOM = 100_000
 """Random parameters per controller (the issue: >= 1e5), shared by the double and float tests."""
 N_SCALAR = 300
 """Parameters per controller checked against the pure-Python scalar loop."""
+N_LANES = 20_000
+"""Of the random parameters, those the four-lane build is checked on against its vectorised reference."""
 DOUBLE_RTOL = 1e-14
 """|du0 - numpy| / law scale in double (einsum's order: a few ulps)."""
 ROUNDING = 1e-12
@@ -127,6 +129,38 @@ def test_double_against_numpy_on_random_parameters(table_set, clibs, random_case
         np.testing.assert_array_equal(ev.law, np_law[:2000])
         np.testing.assert_array_equal(ev.du0, np_du0[:2000])
     print("region mismatches / max du0 error (of the law scale) / fraction bit-identical to numpy:", report)
+
+
+def test_four_lane_sums(table_set, clibs, random_cases):
+    """A build with ``UQH_EMPC_SUM_LANES=4``: bit for bit the contract's point location with the
+    four-lane sums (scalar and vectorised references); against the contract's left-to-right
+    sums the same region and law except within rounding of a decision, du0 within DOUBLE_RTOL."""
+    lib = clibs("double-lanes")
+    report = []
+    for table in _controllers(table_set):
+        name = f"{table.loop}-{table.mode}"
+        desc = lib.controller(table.loop, table.mode)
+        rng = _rng(table, 5)
+        theta = np.vstack([sample_box(table, rng, N_SCALAR // 3), _faces(table, rng, 40), _non_finite(table, rng)])
+        result, du0, laws, region = lib.evaluate(desc, theta, table.n_u)
+        for p in range(theta.shape[0]):
+            r, d, l, g = reference_scalar(table, theta[p], lanes=4)
+            assert result[p] == r and region[p] == (g if r >= 0 else r), f"{name} at {theta[p]!r}"
+            if r >= 0:
+                assert du0[p].tolist() == d and laws[p].tolist() == l, f"{name} at {theta[p]!r}"
+        theta, _, (r_ref, d_ref, _, g_ref, margin) = random_cases[(table.loop, table.mode)]
+        theta, r_ref, d_ref, g_ref, margin = theta[:N_LANES], r_ref[:N_LANES], d_ref[:N_LANES], g_ref[:N_LANES], margin[:N_LANES]
+        result, du0, _, region = lib.evaluate(desc, theta, table.n_u)
+        r4, d4, _, g4, margin4 = reference_ordered(table, theta, lanes=4)
+        np.testing.assert_array_equal(result, r4)
+        np.testing.assert_array_equal(region, g4)
+        np.testing.assert_array_equal(du0, d4)
+        differ = (region != g_ref) | (result != r_ref)
+        assert np.all(np.minimum(margin, margin4)[differ] <= ROUNDING), f"{name}: region differs away from a decision"
+        err = np.abs(du0 - d_ref)[~differ] / law_scale(table)
+        assert np.max(err, initial=0.0) <= DOUBLE_RTOL, f"{name}: du0 differs from the left-to-right sums"
+        report.append((name, int(differ.sum()), float(np.max(err, initial=0.0)), float(np.mean(np.all(du0 == d_ref, axis=1)))))
+    print("four lanes against left to right: region mismatches / max du0 error / fraction bit-identical:", report)
 
 
 def test_pass_two_takes_the_least_violated_region(table_set, clibs):
