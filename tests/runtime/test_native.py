@@ -4,6 +4,7 @@ is no compiler or ``UQH_EMPC_NATIVE=0``."""
 
 from __future__ import annotations
 
+import ctypes
 import json
 import subprocess
 import sys
@@ -225,3 +226,16 @@ def test_unwritable_cache_falls_back(table_set, tmp_path):
     result = _probe(table_set.path, {"UQH_EMPC_CACHE_DIR": str(tmp_path / "file" / "cache")})
     assert not result["available"]
     _assert_same(result["results"], _numpy_results(table_set), table_set)
+
+
+def test_a_layout_other_than_the_mirrors_is_refused(monkeypatch):
+    """The compiled library reports its descriptor and frame layouts; a ctypes mirror that differs
+    (here a frame with one more output) is refused instead of trusted."""
+
+    class Wider(ctypes.Structure):
+        _fields_ = [("c", ctypes.c_void_p), ("du0", ctypes.c_double * (native.MAX_OUTPUTS + 1)), ("law", ctypes.c_int64)]
+
+    native._load()  # the mirrors as shipped match
+    monkeypatch.setattr(native, "_Frame", Wider)
+    with pytest.raises(OSError, match="does not match the ctypes mirrors"):
+        native._load()

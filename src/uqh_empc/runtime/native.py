@@ -92,24 +92,14 @@ class _Frame(ctypes.Structure):
 
     _fields_ = [("c", ctypes.c_void_p), ("du0", ctypes.c_double * MAX_OUTPUTS), ("law", ctypes.c_int64)]
 
-# Reports the C layout of uqh_empc_controller so that the ctypes mirror is checked, not trusted.
+# Reports the C layouts of uqh_empc_controller and of the single call's frame, so that the ctypes
+# mirrors are checked, not trusted.
+_LAYOUT = _FIELDS + 5  # the controller's field offsets, the two limits, the frame's two offsets and size
 _SHIM = f"""
 #include <math.h>
 #include <stddef.h>
 #include <string.h>
 #include "uqh_empc.h"
-
-size_t uqh_empc_native_layout(size_t *offsets, size_t n)
-{{
-    const size_t o[{_FIELDS + 2}] = {{
-        {", ".join(f"offsetof(uqh_empc_controller, {name})" for name, _ in _Controller._fields_)},
-        (size_t)UQH_EMPC_MAX_THETA, (size_t)UQH_EMPC_MAX_OUTPUTS}};
-    size_t i;
-    for (i = 0; i < n && i < {_FIELDS + 2}; ++i) {{
-        offsets[i] = o[i];
-    }}
-    return sizeof(uqh_empc_controller);
-}}
 
 /* The Python single call's per-thread frame: the controller, then du0 and the law index. */
 typedef struct {{
@@ -118,11 +108,17 @@ typedef struct {{
     int64_t law; /* -1 unless OK */
 }} uqh_empc_native_frame;
 
-size_t uqh_empc_native_frame_layout(size_t *offsets)
+size_t uqh_empc_native_layout(size_t *offsets, size_t n)
 {{
-    offsets[0] = offsetof(uqh_empc_native_frame, du0);
-    offsets[1] = offsetof(uqh_empc_native_frame, law);
-    return sizeof(uqh_empc_native_frame);
+    const size_t o[{_LAYOUT}] = {{
+        {", ".join(f"offsetof(uqh_empc_controller, {name})" for name, _ in _Controller._fields_)},
+        (size_t)UQH_EMPC_MAX_THETA, (size_t)UQH_EMPC_MAX_OUTPUTS, offsetof(uqh_empc_native_frame, du0),
+        offsetof(uqh_empc_native_frame, law), sizeof(uqh_empc_native_frame)}};
+    size_t i;
+    for (i = 0; i < n && i < {_LAYOUT}; ++i) {{
+        offsets[i] = o[i];
+    }}
+    return sizeof(uqh_empc_controller);
 }}
 
 /* One parameter for the Python single call, with as few ctypes arguments as possible (each
@@ -238,17 +234,12 @@ def _load() -> ctypes.CDLL:
         lib = ctypes.PyDLL(str(target))
     lib.uqh_empc_native_layout.restype = ctypes.c_size_t
     lib.uqh_empc_native_layout.argtypes = [ctypes.POINTER(ctypes.c_size_t), ctypes.c_size_t]
-    offsets = (ctypes.c_size_t * (_FIELDS + 2))()
-    size = lib.uqh_empc_native_layout(offsets, _FIELDS + 2)
+    offsets = (ctypes.c_size_t * _LAYOUT)()
+    size = lib.uqh_empc_native_layout(offsets, _LAYOUT)
     mirror = [getattr(_Controller, name).offset for name, _ in _Controller._fields_]
-    if size != ctypes.sizeof(_Controller) or list(offsets) != [*mirror, MAX_THETA, MAX_OUTPUTS]:
-        raise OSError(f"{target}: the C descriptor layout does not match the ctypes mirror")
-    lib.uqh_empc_native_frame_layout.restype = ctypes.c_size_t
-    lib.uqh_empc_native_frame_layout.argtypes = [ctypes.POINTER(ctypes.c_size_t)]
-    frame = (ctypes.c_size_t * 2)()
-    size = lib.uqh_empc_native_frame_layout(frame)
-    if size != ctypes.sizeof(_Frame) or list(frame) != [_Frame.du0.offset, _Frame.law.offset]:
-        raise OSError(f"{target}: the C single-call frame layout does not match the ctypes mirror")
+    frame = [_Frame.du0.offset, _Frame.law.offset, ctypes.sizeof(_Frame)]
+    if size != ctypes.sizeof(_Controller) or list(offsets) != [*mirror, MAX_THETA, MAX_OUTPUTS, *frame]:
+        raise OSError(f"{target}: the C descriptor or frame layout does not match the ctypes mirrors")
     # int uqh_empc_native_one(frame, theta): OK (0) or the negated status; called without argument
     # conversion (with ctypes objects and bytes only): faster than declared argtypes
     lib.uqh_empc_native_one.restype = ctypes.c_int
