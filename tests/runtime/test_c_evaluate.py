@@ -6,7 +6,8 @@ every parameter. The numpy evaluator (``ControllerTable``) sums with ``einsum`` 
 another order, so against it: the same region and law index except within rounding of a
 decision (none seen), du0 within 1e-14 of the law scale (most bit for bit). Float compute
 and/or storage: du0 within 1e-5 of the law scale, the law the same except within 1e-5 of a
-decision.
+decision. The four-lane build (``UQH_EMPC_SUM_LANES=4``): bit for bit equal to the references
+summing in that order, and within rounding of the left-to-right results.
 """
 
 from __future__ import annotations
