@@ -11,7 +11,7 @@ Usage::
 
     python benchmarks/c_variants.py VARIANT VARIANT [VARIANT ...]
         [--tables tables/seed] [--controllers attitude-1,attitude-6] [--rounds 24]
-        [--points 2000] [--reps 20] [--seed 0] [--sample uniform|s4] [--json FILE]
+        [--points 2000] [--reps 20] [--seed 0] [--sample uniform|s4|repeat] [--json FILE]
 
 A variant is a path to a ``uqh_empc.c`` (the header of ``runtime/`` is used), or ``REV:``, a git
 revision whose ``runtime/uqh_empc.c`` and ``runtime/uqh_empc.h`` are taken (``HEAD:``,
@@ -190,10 +190,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--points", type=int, default=2000)
     parser.add_argument("--reps", type=int, default=20, help="passes over the points per timed loop")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--sample", choices=("uniform", "s4"), default="uniform",
+    parser.add_argument("--sample", choices=("uniform", "s4", "repeat"), default="uniform",
                         help="uniform: --points uniform samples of each controller's box (default); s4: the "
                              "parameters of the controller's ticks of the S4 closed-loop run, in tick order "
-                             "(the tables and the branch predictors warm, as on a flight controller)")  # fmt: skip
+                             "(the tables and the branch predictors warm, as on a flight controller); repeat: "
+                             "the first uniform sample --points times (every decision predicted: the walk's "
+                             "floor without mispredictions)")  # fmt: skip
     parser.add_argument("--json", help="also write the results to this file")
     args = parser.parse_args(argv)
     if len(args.variants) < 2:
@@ -222,7 +224,9 @@ def main(argv: list[str] | None = None) -> int:
     for loop, mode in wanted:
         a = tables.controller(loop, mode).arrays
         lo, hi = a["theta_lo"], a["theta_hi"]
-        if log is None:
+        if args.sample == "repeat":
+            samples.append(np.repeat(lo + (hi - lo) * rng.uniform(size=(1, lo.size)), args.points, axis=0))
+        elif log is None:
             samples.append(lo + (hi - lo) * rng.uniform(size=(args.points, lo.size)))
         else:
             samples.append(_closed_loop_theta(tables, log, loop, mode))
