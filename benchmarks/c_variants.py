@@ -40,7 +40,6 @@ import shutil
 import subprocess
 import sys
 import tempfile
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -56,7 +55,7 @@ def _runtime_benchmark():
 
 _BENCH = _runtime_benchmark()
 ROOT, RUNTIME, BENCH_C = _BENCH.ROOT, _BENCH.RUNTIME, _BENCH.BENCH_C
-C_FLAGS = [flag for flag in _BENCH.C_FLAGS if flag != "-shared"]  # objects first, then one library each
+C_FLAGS = _BENCH.OBJECT_FLAGS  # objects first, then one library each
 
 
 def _split_layout(spec: str) -> tuple[str, str | None]:
@@ -136,11 +135,7 @@ def _build(variants: list[str], tables, work: Path) -> list[ctypes.CDLL]:
             (include / "uqh_empc.h").write_text(header)
             out = work / f"obj-{key}"
             out.mkdir()
-            paths = [out / (src.stem + ".o") for src in [*table_sources, BENCH_C]]
-            jobs = [[*C_FLAGS, f"-I{include}", f"-I{exported}", "-c", str(src), "-o", str(obj)]
-                    for src, obj in zip([*table_sources, BENCH_C], paths)]  # fmt: skip
-            with ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:
-                list(pool.map(lambda a: _compile(cc, a), jobs))
+            paths = _BENCH.compile_objects(cc, [*C_FLAGS, f"-I{include}", f"-I{exported}"], [*table_sources, BENCH_C], out)
             objects[key] = [str(p) for p in paths]
         src = work / f"variant{i}.c"
         src.write_text(source)

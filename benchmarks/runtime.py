@@ -141,13 +141,30 @@ def bench_signatures(lib: ctypes.CDLL) -> ctypes.CDLL:
     return lib
 
 
-LANES_DEFINES = ["-DUQH_EMPC_SUM_LANES=4"]
-"""The build option timed beside the default build in the interleaved rounds (decision R-3)."""
+BUILDS = {"default": [], "lanes": ["-DUQH_EMPC_SUM_LANES=4"]}
+"""The C builds timed in the interleaved rounds: the default and the four-lane sums (decision R-3)."""
+OBJECT_FLAGS = [flag for flag in C_FLAGS if flag != "-shared"]
+"""C_FLAGS for object files (compiled once, then linked into one library per build or variant)."""
 
 
-def _build_c(table_set, work: Path) -> tuple[ctypes.CDLL, ctypes.CDLL, dict]:
-    """The benchmark library over the exported tables: the default build and the four-lane one
-    (the table data compiled once, shared by both)."""
+def compile_objects(cc: str, flags: list[str], sources: list[Path], out: Path) -> list[Path]:
+    """``out/<stem>.o`` of every source, compiled with ``flags`` in parallel over the CPUs; a failed
+    compilation stops the benchmark with the compiler's message."""
+
+    def one(src: Path) -> Path:
+        obj = out / (src.stem + ".o")
+        done = subprocess.run([cc, *flags, "-c", str(src), "-o", str(obj)], capture_output=True, text=True)
+        if done.returncode != 0:
+            raise SystemExit(f"{cc} {' '.join(flags)} -c {src} failed:\n{done.stderr}")
+        return obj
+
+    with ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:
+        return list(pool.map(one, sources))
+
+
+def _build_c(table_set, work: Path) -> tuple[dict, dict]:
+    """The benchmark library over the exported tables, one per entry of :data:`BUILDS` (the table
+    data compiled once, shared by all): ``(build name -> library, controller -> export report)``."""
     from uqh_empc.export_c import export_c
 
     cc = shutil.which(os.environ.get("CC") or "cc")
@@ -155,19 +172,14 @@ def _build_c(table_set, work: Path) -> tuple[ctypes.CDLL, ctypes.CDLL, dict]:
         raise SystemExit("benchmarks/runtime.py needs a C compiler (cc)")
     report = export_c(table_set, work / "tables", "double")
     include = [f"-I{RUNTIME}", f"-I{work / 'tables'}"]
-    data = sorted((work / "tables").glob("uqh_empc_*.c"))
-    objects = [work / (src.stem + ".o") for src in data]
-    compile_flags = [flag for flag in C_FLAGS if flag != "-shared"]
-    with ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:
-        list(pool.map(lambda pair: subprocess.run([cc, *compile_flags, *include, "-c", str(pair[0]), "-o", str(pair[1])],
-                                                  check=True), zip(data, objects)))  # fmt: skip
-    libs = []
-    for name, defines in (("default", []), ("lanes", LANES_DEFINES)):
+    objects = compile_objects(cc, [*OBJECT_FLAGS, *include], sorted((work / "tables").glob("uqh_empc_*.c")), work)
+    libs = {}
+    for name, defines in BUILDS.items():
         lib_path = work / f"libbench-{name}.so"
         subprocess.run([cc, *C_FLAGS, *defines, *include, str(RUNTIME / "uqh_empc.c"), str(BENCH_C), *map(str, objects),
                         "-o", str(lib_path)], check=True)  # fmt: skip
-        libs.append(bench_signatures(ctypes.CDLL(str(lib_path))))
-    return libs[0], libs[1], {(c.loop, c.mode): c for c in report.controllers}
+        libs[name] = bench_signatures(ctypes.CDLL(str(lib_path)))
+    return libs, {(c.loop, c.mode): c for c in report.controllers}
 
 
 def _c_ns(lib, desc, theta: np.ndarray, reps: int, repeats: int) -> float:
@@ -358,7 +370,8 @@ def run(args) -> dict:
     rng = np.random.default_rng(args.seed)
     work = Path(tempfile.mkdtemp(prefix="uqh-empc-bench-"))
     try:
-        lib, lanes_lib, exported = _build_c(table_set, work)
+        builds, exported = _build_c(table_set, work)
+        lib = builds["default"]
         if not native.available():
             print(f"warning: native path unavailable ({native.unavailable_reason()})", file=sys.stderr)
         rows, cases = [], {}
@@ -425,8 +438,7 @@ def run(args) -> dict:
                   f"(numpy {r['numpy_batch_per_s'] / 1e6:5.2f})  "
                   f"OSQP {r['osqp_us']:7.1f} us  DAQP {r['daqp_python_us']:5.2f} us ({r['daqp_internal_us']:5.2f} internal)",
                   flush=True)  # fmt: skip
-        interleaved = _interleaved_c({"default": lib, "lanes": lanes_lib}, cases, max(1, args.c_reps // 10),
-                                     4 * args.repeats)  # fmt: skip
+        interleaved = _interleaved_c(builds, cases, max(1, args.c_reps // 10), 4 * args.repeats)
         for r in rows:
             r["c_ns_interleaved"] = interleaved["c_ns"]["default"][r["controller"]]
             r["c_ns_lanes_interleaved"] = interleaved["c_ns"]["lanes"][r["controller"]]
