@@ -80,6 +80,9 @@ static int uqh_empc_descriptor_ok(const uqh_empc_controller *c)
          c->list_row_offsets[c->len_list_regions] != c->len_list_rows)) {
         return 0; /* resolved rows: offsets from 0 to their array's length */
     }
+    if (c->tree_axis != NULL && c->len_tree_axis != c->n_tree_hp) {
+        return 0; /* the axis marks: one per split row */
+    }
     if (c->law_offsets[0] != 0 || c->law_offsets[c->n_u] != c->n_laws) {
         return 0;
     }
@@ -449,23 +452,28 @@ static int32_t uqh_empc_pick(const uqh_empc_controller *c, int32_t g, const uqh_
  * One level per step, the decision a branch whose two sides load different nodes: a processor
  * that predicts it goes on to the next split's loads and product before the sum is known,
  * instead of waiting for each decision (a select of the child index, which compilers prefer
- * for a plain two-way choice, keeps every level in one chain of dependent loads and sums). */
+ * for a plain two-way choice, keeps every level in one chain of dependent loads and sums).
+ * A split marked as an axis (tree_axis, a unit row e_i) is decided by t_i <= c: the value of
+ * the row's sum 1 * t_i + 0 * t_j (t is finite here), known a few cycles after h instead of
+ * after n products and their additions. A mark outside [0, n) is ignored (the full sum). */
 static int32_t uqh_empc_locate(const uqh_empc_controller *c, const uqh_empc_real *t)
 {
     const int32_t n = c->n_theta;
-    const int32_t *node_hp = c->node_hp, *node_next = c->node_next;
+    const int32_t *node_hp = c->node_hp, *node_next = c->node_next, *axis = c->tree_axis;
     const uint32_t n_tree_hp = (uint32_t)c->n_tree_hp, last = (uint32_t)c->n_nodes - 1u;
     int32_t k = 0; /* node index, always in [0, n_nodes) */
     int32_t d, h = node_hp[0], next;
 
     for (d = c->tree_depth; d > 0 && h >= 0; --d) {
         const uqh_empc_store *a;
+        int32_t i;
         next = node_next[k];
         if ((uint32_t)h >= n_tree_hp || (uint32_t)next >= last || next <= k) {
             return UQH_EMPC_BAD; /* the split exists; the children follow their parent and exist */
         }
         a = c->tree_hp + (size_t)h * (size_t)(n + 1);
-        if (uqh_empc_dot(a, t, n) <= (uqh_empc_real)a[n]) {
+        i = axis != NULL ? axis[h] : -1;
+        if (((uint32_t)i < (uint32_t)n ? t[i] : uqh_empc_dot(a, t, n)) <= (uqh_empc_real)a[n]) {
             k = next;
             h = node_hp[next];
         } else {
@@ -598,6 +606,21 @@ int uqh_empc_clip(const uqh_empc_controller *c, const uqh_empc_real *theta, uqh_
     return (int)count;
 }
 
+/* Whether row a (n coefficients) is the unit vector e_i, 0 <= i < n. */
+static int uqh_empc_unit_row(const uqh_empc_store *a, int32_t n, int32_t i)
+{
+    int32_t j;
+    if (i < 0 || i >= n) {
+        return 0;
+    }
+    for (j = 0; j < n; ++j) {
+        if (a[j] != (uqh_empc_store)(j == i ? 1 : 0)) {
+            return 0;
+        }
+    }
+    return 1;
+}
+
 int uqh_empc_check(const uqh_empc_controller *c)
 {
     int32_t k, g, r, j, lo, hi, e;
@@ -617,6 +640,13 @@ int uqh_empc_check(const uqh_empc_controller *c)
     }
     if (c->tree_depth == 0 && c->node_hp[0] >= 0) {
         return UQH_EMPC_STATUS_BAD_TABLE;
+    }
+    for (k = 0; c->tree_axis != NULL && k < c->n_tree_hp; ++k) { /* -1, or the axis of a unit row */
+        const int32_t i = c->tree_axis[k];
+        const uqh_empc_store *a = c->tree_hp + (size_t)k * (size_t)(c->n_theta + 1);
+        if (i != -1 && !uqh_empc_unit_row(a, c->n_theta, i)) {
+            return UQH_EMPC_STATUS_BAD_TABLE;
+        }
     }
     for (g = 0; g < c->n_lists; ++g) {
         if (!uqh_empc_span(c->list_offsets, g, c->len_list_regions, &lo, &hi) || hi == lo) {

@@ -45,7 +45,13 @@
 extern "C" {
 #endif
 
-/* 5.2: the build option UQH_EMPC_SUM_LANES=4 (four-lane dot products); the default build is 5.1's.
+/* 5.3: axis splits: the descriptor gains len_tree_axis and tree_axis, the axis of every split
+ * row that is a unit vector (-1 for the others; NULL: none marked). The walk decides such a
+ * split by t_i <= c (the row's sum 1 * t_i plus zero terms has that value), without the dot
+ * product's loads and chain of additions: the same decisions, the same results
+ * as 5.2, faster where the tree splits along the coordinate axes (attitude-2: 4.5 of its 8.7
+ * levels per uniform query).
+ * 5.2: the build option UQH_EMPC_SUM_LANES=4 (four-lane dot products); the default build is 5.1's.
  * 5.1: the tree walk takes one level per step, its decision a branch that a predicting
  * processor runs ahead of (5.0 formed a node's and both children's splits together and took the
  * first of the two decisions without a branch: a chain of dependent loads and sums per step);
@@ -66,7 +72,7 @@ extern "C" {
  * 3.0: uqh_empc_evaluate returns the status and writes the (int64) law index to an
  * out-parameter (2.x returned the law index as an int, limited to 2^31 - 1). */
 #define UQH_EMPC_VERSION_MAJOR 5
-#define UQH_EMPC_VERSION_MINOR 2
+#define UQH_EMPC_VERSION_MINOR 3
 /** Table-format schema the evaluator implements (docs/table-format.md). */
 #define UQH_EMPC_SCHEMA 3
 
@@ -144,6 +150,7 @@ typedef struct uqh_empc_controller {
     int32_t len_region_rows;    /* region_rows: region_offsets[n_regions] */
     int32_t len_region_law;     /* region_law: n_regions * n_u */
     int32_t len_list_rows;      /* list_rows: list_row_offsets[len_list_regions] (0 without them) */
+    int32_t len_tree_axis;      /* tree_axis: n_tree_hp (0 without it) */
     uqh_empc_real box_tol;      /* |t_i| > 1 + box_tol is outside the box (>= 0) */
     uqh_empc_real list_tol;     /* a region holds t when every row has a . t - b <= list_tol (finite) */
     const uqh_empc_store *center;    /* [n_theta] box centre */
@@ -152,6 +159,8 @@ typedef struct uqh_empc_controller {
     const uqh_empc_store *theta_hi;  /* [n_theta] */
     const uqh_empc_store *laws;      /* [n_laws][n_theta + 1]: scalar law l is laws[l] . [t; 1] */
     const uqh_empc_store *tree_hp;   /* [n_tree_hp][n_theta + 1]: split [d, c], left when d . t <= c */
+    const int32_t *tree_axis;        /* [n_tree_hp] or NULL: i when split row h is the unit vector e_i
+                                      * (d_i exactly 1, every other coefficient 0: t_i <= c), else -1 */
     const int32_t *node_hp;          /* [n_nodes] split of an internal node, UQH_EMPC_LEAF, UQH_EMPC_LIST_LEAF */
     const int32_t *node_next;        /* [n_nodes] left child (right = left + 1), a leaf's region, a list */
     const int32_t *list_offsets;     /* [n_lists + 1] list g: list_regions[list_offsets[g] .. list_offsets[g+1]) */
@@ -215,9 +224,11 @@ int uqh_empc_clip(const uqh_empc_controller *c, const uqh_empc_real *theta, uqh_
  * entry of the index arrays: each node's split and children exist and the children
  * follow their parent, each leaf's region and list exist, every list is nonempty and
  * names existing regions, every region row names an existing hyperplane, every region's
- * law of every output exists. A walk longer than the recorded depth is caught by the
- * evaluation (BAD_TABLE).
- * @return UQH_EMPC_STATUS_OK or UQH_EMPC_STATUS_BAD_TABLE. O(n_nodes + list entries + region rows).
+ * law of every output exists, every axis mark is -1 or the axis of a unit split row (a
+ * wrong mark would change decisions; the evaluation ignores only marks outside [0, n_theta)).
+ * A walk longer than the recorded depth is caught by the evaluation (BAD_TABLE).
+ * @return UQH_EMPC_STATUS_OK or UQH_EMPC_STATUS_BAD_TABLE.
+ * O(n_nodes + n_tree_hp * n_theta + list entries + region rows).
  */
 int uqh_empc_check(const uqh_empc_controller *c);
 

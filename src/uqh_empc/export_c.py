@@ -51,14 +51,15 @@ GOLDEN_SEED = 20240611
 
 DESCRIPTOR_ARRAYS = (
     ("center", "float"), ("inv_scale", "float"), ("theta_lo", "float"), ("theta_hi", "float"), ("laws", "float"),
-    ("tree_hp", "float"), ("node_hp", "int32"), ("node_next", "int32"), ("list_offsets", "int32"),
+    ("tree_hp", "float"), ("tree_axis", "int32"), ("node_hp", "int32"), ("node_next", "int32"), ("list_offsets", "int32"),
     ("list_regions", "int32"), ("list_masks", "uint32"), ("list_row_offsets", "int32"), ("list_rows", "int32"),
     ("hyperplanes", "float"), ("region_offsets", "int32"), ("region_rows", "int32"), ("region_law", "int32"),
 )  # fmt: skip
 """The arrays of ``uqh_empc_controller`` in its field order, and their C type: "float" arrays are
 written in the storage precision, "int32" as int32_t, "uint32" (the list masks) as uint32_t.
-``list_row_offsets`` and ``list_rows`` (the resolved list rows) are derived, not table arrays
-(:meth:`ControllerTable.entry_row_refs`), and NULL in the compact layout."""
+``tree_axis`` (the axis splits, :meth:`ControllerTable.tree_axes`), ``list_row_offsets`` and
+``list_rows`` (the resolved list rows, :meth:`ControllerTable.entry_row_refs`) are derived, not
+table arrays; the resolved rows are NULL in the compact layout."""
 
 LAYOUTS = ("fast", "compact")
 """``fast``: the descriptors carry every list entry's tested rows resolved (``list_rows``, 4 bytes
@@ -66,6 +67,8 @@ per tested row of every entry), which saves the walk through the region's rows a
 entry; ``compact``: without them (the list masks select the rows)."""
 
 RESOLVED_ARRAYS = ("list_row_offsets", "list_rows")
+DERIVED_ARRAYS = ("tree_axis", *RESOLVED_ARRAYS)
+"""The descriptor's arrays that ``export_c`` derives from the table arrays (every layout has ``tree_axis``)."""
 
 _INT32_MAX = 2**31 - 1
 _INT64_MAX = 2**63 - 1
@@ -252,6 +255,7 @@ def resolved_bytes(table: ControllerTable) -> int:
 def _controller_files(table_set: TableSet, table: ControllerTable, precision: str,
                       layout: str) -> tuple[str, str, ControllerExport]:  # fmt: skip
     a = dict(table.arrays)
+    a["tree_axis"] = table.tree_axes()
     resolved = layout == "fast"
     if resolved:
         a["list_row_offsets"], a["list_rows"] = table.entry_row_refs()
@@ -269,9 +273,9 @@ def _controller_files(table_set: TableSet, table: ControllerTable, precision: st
         raise ExportError(f"{loop}-{mode}: the law index (product of the law counts) does not fit int64")
     dims = descriptor_dims(table, a["list_rows"].size if resolved else 0)
     worst = worst_case_tests(table)
-    # the evaluator's arrays (embedded_bytes), the box theta_lo, theta_hi (for uqh_empc_clip) and
-    # in the fast layout the resolved list rows
-    extra = 4 * (a["list_row_offsets"].size + a["list_rows"].size) if resolved else 0  # = resolved_bytes(table)
+    # the evaluator's arrays (embedded_bytes), the box theta_lo, theta_hi (for uqh_empc_clip), the
+    # axis marks and in the fast layout the resolved list rows
+    extra = 4 * (a["tree_axis"].size + (a["list_row_offsets"].size + a["list_rows"].size if resolved else 0))
     bytes_d = embedded_bytes(table, "double") + 2 * n * 8 + extra
     bytes_f = embedded_bytes(table, "float") + 2 * n * 4 + extra
 
@@ -309,7 +313,7 @@ def _controller_files(table_set: TableSet, table: ControllerTable, precision: st
         elif kind == "uint32":
             ctype, text = "uint32_t", _ints(values, suffix="u", per_line=12)
         else:
-            ctype, text = "int32_t", _ints(values if name in RESOLVED_ARRAYS else _int32(table, name))
+            ctype, text = "int32_t", _ints(values if name in DERIVED_ARRAYS else _int32(table, name))
         body += f"static const {ctype} {sym}_{name}[{max(values.size, 1)}] = {{\n{text}\n}};\n\n"
     law_offsets = ", ".join(str(int(v)) for v in _int32(table, "law_offsets"))
     body += (

@@ -146,7 +146,8 @@ def test_corrupted_descriptor_returns_bad_table(table_set, clibs):
                 cases[f"{name} + 1"] = _set(lib, name, value + 1)
                 cases[f"{name} - 1"] = _set(lib, name, value - 1)
         for name in FIELDS[FIELD["NODE_HP"] : FIELD["BOX_TOL"]] + FIELDS[FIELD["CENTER"] :]:
-            if name not in ("THETA_LO", "THETA_HI", "LIST_ROW_OFFSETS"):  # (no resolved rows: the compact layout)
+            # (no resolved rows: the compact layout; no axis marks: every split by its full sum)
+            if name not in ("THETA_LO", "THETA_HI", "LIST_ROW_OFFSETS", "TREE_AXIS"):
                 cases[f"NULL {name}"] = (lambda f: lambda k: lib.shim_clone_set_null(k, f))(FIELD[name])
         if a["node_hp"][0] >= 0:
             cases.update({

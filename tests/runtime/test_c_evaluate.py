@@ -164,6 +164,54 @@ def test_four_lane_sums(table_set, clibs, random_cases):
     print("four lanes against left to right: region mismatches / max du0 error / fraction bit-identical:", report)
 
 
+def _near_axis_splits(table, rng: np.random.Generator, count: int) -> np.ndarray:
+    """Parameters whose walk meets an axis split with the parameter on its threshold (or an ulp or
+    two beside it): uniform samples, each moved onto the threshold of a random axis split of its
+    path (the splits before it may then decide otherwise; most do not)."""
+    a = table.arrays
+    axes, rows = table.tree_axes(), a["tree_hp"]
+    theta = sample_box(table, rng, count)
+    for p in range(count):
+        t, k, on_path = table.unit(theta[p]), 0, []
+        while a["node_hp"][k] >= 0:
+            h = int(a["node_hp"][k])
+            on_path += [h] if axes[h] >= 0 else []
+            k = int(a["node_next"][k]) + int(rows[h, :-1] @ t > rows[h, -1])
+        if on_path:
+            h = on_path[rng.integers(len(on_path))]
+            i = int(axes[h])
+            x = a["center"][i] + rows[h, -1] / a["inv_scale"][i]
+            theta[p, i] = np.clip(x + rng.integers(-2, 3) * np.spacing(x), a["theta_lo"][i], a["theta_hi"][i])
+    return theta
+
+
+@pytest.mark.parametrize("name", ["double", "double-lanes"])
+def test_axis_marks_change_no_result(table_set, clibs, random_cases, name):
+    """The walk decides a split marked as an axis by ``t_i <= c``: on every parameter, the same
+    status, region, law and du0 bit for bit as the same descriptor without the marks (every split
+    by its full sum), also on parameters at the thresholds of the axis splits."""
+    lib = clibs(name)
+    marked = 0
+    for table in _controllers(table_set):
+        axes = table.tree_axes()
+        marked += int(np.count_nonzero(axes >= 0))
+        if not np.any(axes >= 0):
+            continue
+        theta = np.vstack([random_cases[(table.loop, table.mode)][0][:N_LANES], _near_axis_splits(table, _rng(table, 9), 4000)])
+        desc = lib.controller(table.loop, table.mode)
+        clone = lib.lib.shim_clone_new(desc)
+        try:
+            assert lib.lib.shim_clone_set_null(clone, FIELD["TREE_AXIS"]) == 1
+            plain = lib.evaluate(lib.lib.shim_clone_descriptor(clone), theta, table.n_u)
+        finally:
+            lib.lib.shim_clone_free(clone)
+        fast = lib.evaluate(desc, theta, table.n_u)
+        for got, want in zip(fast, plain):
+            np.testing.assert_array_equal(got, want, err_msg=f"{table.loop}-{table.mode}")
+        assert np.all(fast[0] >= 0)
+    assert marked > 0, "no axis split in the table set: the marks are not exercised"
+
+
 def test_pass_two_takes_the_least_violated_region(table_set, clibs):
     """A negative list tolerance shrinks every region, so points near facets are in no region of
     their list: the C runtime takes the least violated one (first of ties), as the numpy evaluator does."""

@@ -51,9 +51,10 @@ def test_export_files_and_contents(table_set, tmp_path):
         table = table_set.controller(c.loop, c.mode)
         box = 2 * table.n_theta  # theta_lo, theta_hi for uqh_empc_clip
         resolved = resolved_bytes(table)  # the fast layout's list rows
-        assert c.bytes_double == embedded_bytes(table, "double") + 8 * box + resolved
-        assert c.bytes_float == embedded_bytes(table, "float") + 4 * box + resolved
-        derived = dict(zip(("list_row_offsets", "list_rows"), table.entry_row_refs()))
+        axes = 4 * table.arrays["tree_hp"].shape[0]  # tree_axis
+        assert c.bytes_double == embedded_bytes(table, "double") + 8 * box + axes + resolved
+        assert c.bytes_float == embedded_bytes(table, "float") + 4 * box + axes + resolved
+        derived = dict(zip(("list_row_offsets", "list_rows"), table.entry_row_refs()), tree_axis=table.tree_axes())
         body = (tmp_path / "c" / f"{c.symbol}.c").read_text()
         # every array of the descriptor reads back exactly (floats as the table's doubles)
         for name, kind in FIELDS:
@@ -104,6 +105,7 @@ def test_cli_reports_bytes(table_set, tmp_path, capsys, layout):
     out = capsys.readouterr().out
     tables = [table_set.controller(*k) for k in table_set.controllers]
     resolved = 0 if layout == "compact" else sum(resolved_bytes(t) for t in tables)
+    resolved += sum(4 * t.arrays["tree_hp"].shape[0] for t in tables)  # and the axis marks (tree_axis)
     total_d = sum(embedded_bytes(t, "double") + 16 * t.n_theta for t in tables) + resolved
     total_f = sum(embedded_bytes(t, "float") + 8 * t.n_theta for t in tables) + resolved
     assert f"{total_d} bytes in double storage, {total_f} bytes in float storage" in out
@@ -153,3 +155,26 @@ def test_cli_unwritable_out_as_root(table_set, tmp_path):
     (tmp_path / "file").write_text("x")
     proc = _cli("--tables", str(table_set.path), "--out", str(tmp_path / "file" / "sub"))
     assert proc.returncode == 2 and len(proc.stderr.strip().splitlines()) == 1 and "--out" in proc.stderr
+
+
+def test_tree_axes_mark_exactly_the_unit_split_rows(table_set):
+    """``tree_axis`` (the C walk's shortcut ``t_i <= c``) names a split's axis only when the row is
+    exactly the unit vector e_i; any other row, however close, is summed in full."""
+    from uqh_empc.runtime import ControllerTable
+
+    for loop, mode in table_set.controllers:
+        table = table_set.controller(loop, mode)
+        d = table.arrays["tree_hp"][:, :-1]
+        axes = table.tree_axes()
+        unit = np.array([np.array_equal(row, np.eye(row.size)[int(np.argmax(row))]) for row in d])
+        np.testing.assert_array_equal(axes >= 0, unit)
+        assert np.all(d[np.flatnonzero(unit), axes[unit]] == 1.0)
+    table = table_set.controller("attitude", 1)
+    hp = np.array(table.arrays["tree_hp"], dtype=np.float64)
+    assert hp.shape[0] >= 5
+    n = table.n_theta
+    e = np.eye(n)
+    hp[:5, :n] = [2.0 * e[3], e[2] + 1e-300 * e[5], -e[1], e[4], np.zeros(n)]
+    edited = ControllerTable(loop="attitude", mode=1, arrays={**table.arrays, "tree_hp": hp},
+                             box_tolerance=table.box_tolerance, file=table.file, list_tolerance=table.list_tolerance)  # fmt: skip
+    np.testing.assert_array_equal(edited.tree_axes()[:5], [-1, -1, -1, 4, -1])

@@ -66,10 +66,11 @@ CFLAGS = ("-std=c99", "-O2", "-fPIC", "-shared", "-ffp-contract=off", "-fno-fast
 
 _INTS = ("n_theta", "n_u", "n_laws", "n_tree_hp", "n_nodes", "tree_depth", "n_lists", "n_hyperplanes", "n_regions",
          "len_center", "len_laws", "len_tree_hp", "len_nodes", "len_list_offsets", "len_list_regions",
-         "len_hyperplanes", "len_region_offsets", "len_region_rows", "len_region_law", "len_list_rows")  # fmt: skip
-_POINTERS = ("center", "inv_scale", "theta_lo", "theta_hi", "laws", "tree_hp", "node_hp", "node_next", "list_offsets",
-             "list_regions", "list_masks", "list_row_offsets", "list_rows", "hyperplanes", "region_offsets",
-             "region_rows", "region_law")  # fmt: skip
+         "len_hyperplanes", "len_region_offsets", "len_region_rows", "len_region_law", "len_list_rows",
+         "len_tree_axis")  # fmt: skip
+_POINTERS = ("center", "inv_scale", "theta_lo", "theta_hi", "laws", "tree_hp", "tree_axis", "node_hp", "node_next",
+             "list_offsets", "list_regions", "list_masks", "list_row_offsets", "list_rows", "hyperplanes",
+             "region_offsets", "region_rows", "region_law")  # fmt: skip
 """The int32 dimensions and lengths, and the arrays, of ``uqh_empc_controller`` in its field order."""
 
 
@@ -300,7 +301,8 @@ def descriptor_dims(table: Any, len_list_rows: int) -> dict[str, int]:
     Returns
     -------
     dict
-        ``n_theta``, ``n_u``, ..., ``len_list_rows``: every int32 field, in the field order.
+        ``n_theta``, ``n_u``, ..., ``len_list_rows``, ``len_tree_axis``: every int32 field, in the
+        field order (the axis marks of :meth:`ControllerTable.tree_axes` are always given).
     """
     a = table.arrays
     dims = {
@@ -308,7 +310,7 @@ def descriptor_dims(table: Any, len_list_rows: int) -> dict[str, int]:
         "n_nodes": a["node_hp"].shape[0], "tree_depth": int(a["tree_depth"][0]),
         "n_lists": a["list_offsets"].shape[0] - 1, "n_hyperplanes": a["hyperplanes"].shape[0],
         "n_regions": a["region_offsets"].shape[0] - 1, "len_center": table.n_theta, "len_nodes": a["node_hp"].shape[0],
-        "len_list_rows": len_list_rows,
+        "len_list_rows": len_list_rows, "len_tree_axis": a["tree_hp"].shape[0],
     }  # fmt: skip
     for name in ("laws", "tree_hp", "list_offsets", "list_regions", "hyperplanes", "region_offsets", "region_rows",
                  "region_law"):  # fmt: skip
@@ -329,6 +331,7 @@ class NativeEvaluator:
         a = dict(table.arrays)
         # the resolved list rows (the faster lists): (offsets, refs) of ControllerTable.entry_row_refs
         a["list_row_offsets"], a["list_rows"] = table.entry_row_refs() if resolved is None else resolved
+        a["tree_axis"] = table.tree_axes()
         keep = {}
         for name in _POINTERS:
             # int64 offsets: exact in int32 (checked); the list masks stay uint32

@@ -344,6 +344,19 @@ class ControllerTable:
         entry, _, tested = self._entry_row_slots()
         return np.bincount(entry[tested], minlength=self.arrays["list_regions"].size).astype(np.int64)
 
+    def tree_axes(self) -> np.ndarray:
+        """The axis of every split row that is a unit vector, for the C runtime's ``tree_axis``.
+
+        Returns
+        -------
+        (T,) int64 ndarray
+            ``i`` when ``tree_hp[h, :n]`` is ``e_i`` (coefficient ``i`` exactly 1, the others exactly
+            0: the split is ``t_i <= c``, the same decision as the row's sum), else -1.
+        """
+        d = self.arrays["tree_hp"][:, :-1]
+        unit = ((d == 0.0) | (d == 1.0)).all(axis=1) & ((d == 1.0).sum(axis=1) == 1)
+        return np.where(unit, np.argmax(d, axis=1), -1).astype(np.int64)
+
     def entry_row_refs(self) -> tuple[np.ndarray, np.ndarray]:
         """Each list entry's tested rows resolved: the region rows its mask selects, in order.
 

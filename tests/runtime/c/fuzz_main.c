@@ -129,8 +129,9 @@ static void targeted(const char *name, const uqh_empc_controller *c)
         if (f != SHIM_BOX_TOL && f != SHIM_LIST_TOL && f != SHIM_THETA_LO && f != SHIM_THETA_HI) {
             k = shim_clone_new(c);
             shim_clone_set_null(k, f);
-            /* no resolved list rows is the compact layout: valid; every other NULL array is not */
-            probe(name, "a NULL array", k, c, f == SHIM_LIST_ROW_OFFSETS ? ALL_OK : ALL_BAD);
+            /* no resolved list rows is the compact layout, no axis marks the full sums at every
+             * split: valid; every other NULL array is not */
+            probe(name, "a NULL array", k, c, f == SHIM_LIST_ROW_OFFSETS || f == SHIM_TREE_AXIS ? ALL_OK : ALL_BAD);
         }
     }
     set_real(name, c, SHIM_BOX_TOL, 0, zero / zero, ALL_BAD);
@@ -213,6 +214,20 @@ static void targeted(const char *name, const uqh_empc_controller *c)
         set_int(name, c, SHIM_LIST_ROWS, c->len_list_rows - 1, INT32_MIN, CHECK_BAD);
         set_int(name, c, SHIM_LIST_ROWS, 0, c->n_hyperplanes + 1, CHECK_BAD);
         set_int(name, c, SHIM_LIST_ROWS, c->len_list_rows - 1, -c->list_rows[c->len_list_rows - 1], CHECK_BAD);
+    }
+    for (h = 0, j = 0; c->tree_axis != NULL && h < c->n_tree_hp && j < 24; ++h) { /* the first 24 axis marks */
+        const int32_t mark = c->tree_axis[h];
+        if (mark < 0 && h >= 8) {
+            continue;
+        }
+        j += mark >= 0;
+        /* unmarked: the full sum, the same results; an oblique row marked: refused by the check */
+        set_int(name, c, SHIM_TREE_AXIS, h, mark >= 0 ? -1 : 0, mark >= 0 ? ALL_OK : CHECK_BAD);
+        set_int(name, c, SHIM_TREE_AXIS, h, c->n_theta, CHECK_BAD); /* outside [0, n_theta): ignored */
+        set_int(name, c, SHIM_TREE_AXIS, h, INT32_MIN, CHECK_BAD);  /* by the walk, refused by the check */
+        if (mark >= 0) { /* a unit row marked with another axis */
+            set_int(name, c, SHIM_TREE_AXIS, h, (mark + 1) % c->n_theta, CHECK_BAD);
+        }
     }
     if (last_row >= 0) {
         set_int(name, c, SHIM_REGION_ROWS, last_row, 0, CHECK_BAD);

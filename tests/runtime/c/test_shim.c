@@ -148,7 +148,7 @@ static int32_t *scalar_field(uqh_empc_controller *d, int field)
         &d->n_theta, &d->n_u, &d->n_laws, &d->n_tree_hp, &d->n_nodes, &d->tree_depth, &d->n_lists,
         &d->n_hyperplanes, &d->n_regions, &d->len_center, &d->len_laws, &d->len_tree_hp, &d->len_nodes,
         &d->len_list_offsets, &d->len_list_regions, &d->len_hyperplanes, &d->len_region_offsets,
-        &d->len_region_rows, &d->len_region_law, &d->len_list_rows};
+        &d->len_region_rows, &d->len_region_law, &d->len_list_rows, &d->len_tree_axis};
     return p[field];
 }
 
@@ -157,10 +157,10 @@ static const int32_t **int_array(uqh_empc_controller *d, int i, int32_t *length)
 {
     const int32_t **const p[SHIM_N_INT_ARRAYS] = {&d->node_hp, &d->node_next, &d->list_offsets, &d->list_regions,
                                                   &d->list_row_offsets, &d->list_rows, &d->region_offsets,
-                                                  &d->region_rows, &d->region_law};
+                                                  &d->region_rows, &d->tree_axis, &d->region_law};
     const int32_t n[SHIM_N_INT_ARRAYS] = {d->len_nodes, d->len_nodes, d->len_list_offsets, d->len_list_regions,
                                           d->len_list_regions + 1, d->len_list_rows, d->len_region_offsets,
-                                          d->len_region_rows, d->len_region_law};
+                                          d->len_region_rows, d->len_tree_axis, d->len_region_law};
     *length = n[i];
     return p[i];
 }
