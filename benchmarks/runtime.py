@@ -27,7 +27,9 @@ within minutes, the ratio of DAQP's internal solve to the C first move is also m
 at the end the C loops of all controllers run again in interleaved rounds (column
 "interleaved rounds"), so that a fast or slow phase of the machine falls on every mode alike
 instead of on whichever modes it met in the sequential pass; the build with the four-lane sums
-(``-DUQH_EMPC_SUM_LANES=4``, decision R-3) runs in the same rounds, beside the default build.
+(``-DUQH_EMPC_SUM_LANES=4``, decision R-3) runs in the same rounds, beside the default build, and
+so does, where the compiler and the processor have AVX, the four-lane build in AVX registers
+(``-DUQH_EMPC_SUM_LANES=4 -mavx``, decision R-5), whose ratio to DAQP's internal solve is paired too.
 """
 
 from __future__ import annotations
@@ -142,7 +144,9 @@ def bench_signatures(lib: ctypes.CDLL) -> ctypes.CDLL:
 
 
 BUILDS = {"default": [], "lanes": ["-DUQH_EMPC_SUM_LANES=4"]}
-"""The C builds timed in the interleaved rounds: the default and the four-lane sums (decision R-3)."""
+"""The C builds timed in the interleaved rounds: the default and the four-lane sums (decision R-3);
+also ``avx``, the four-lane sums in AVX registers (decision R-5), where the compiler and the
+processor have AVX (:func:`c_builds`)."""
 OBJECT_FLAGS = [flag for flag in C_FLAGS if flag != "-shared"]
 """C_FLAGS for object files (compiled once, then linked into one library per build or variant)."""
 
@@ -162,6 +166,13 @@ def compile_objects(cc: str, flags: list[str], sources: list[Path], out: Path) -
         return list(pool.map(one, sources))
 
 
+def c_builds(cc: str) -> dict[str, list[str]]:
+    """:data:`BUILDS`, and ``avx`` (``native.AVX_LANES_FLAGS``) where ``cc`` targets AVX and this processor runs it."""
+    from uqh_empc.runtime import native
+
+    return {**BUILDS, "avx": list(native.AVX_LANES_FLAGS)} if native.avx_lanes_runs(cc) else dict(BUILDS)
+
+
 def _build_c(table_set, work: Path) -> tuple[dict, dict]:
     """The benchmark library over the exported tables, one per entry of :data:`BUILDS` (the table
     data compiled once, shared by all): ``(build name -> library, controller -> export report)``."""
@@ -174,7 +185,7 @@ def _build_c(table_set, work: Path) -> tuple[dict, dict]:
     include = [f"-I{RUNTIME}", f"-I{work / 'tables'}"]
     objects = compile_objects(cc, [*OBJECT_FLAGS, *include], sorted((work / "tables").glob("uqh_empc_*.c")), work)
     libs = {}
-    for name, defines in BUILDS.items():
+    for name, defines in c_builds(cc).items():
         lib_path = work / f"libbench-{name}.so"
         subprocess.run([cc, *C_FLAGS, *defines, *include, str(RUNTIME / "uqh_empc.c"), str(BENCH_C), *map(str, objects),
                         "-o", str(lib_path)], check=True)  # fmt: skip
@@ -426,6 +437,11 @@ def run(args) -> dict:
             r["daqp_internal_us"] = 1e6 * daqp_internal
             r["daqp_internal_over_c_paired"] = _paired_daqp_ratio(lib, desc, daqp_pass, theta, max(1, args.c_reps // 4),
                                                                   args.repeats)  # fmt: skip
+            if "avx" in builds:  # the same pairing with the AVX lanes build (decision R-5)
+                avx = builds["avx"]
+                r["daqp_internal_over_c_avx_paired"] = _paired_daqp_ratio(
+                    avx, avx.bench_controller(0 if loop == "attitude" else 1, mode), daqp_pass, theta,
+                    max(1, args.c_reps // 4), args.repeats)  # fmt: skip
             table_du0 = table.evaluate(theta).du0
             r["max_diff_daqp"] = float(np.nanmax(np.abs(daqp_du0 - table_du0)))
             r["max_diff_osqp"] = float(np.max(np.abs(osqp_du0 - table_du0[: len(checked)])))
@@ -441,8 +457,9 @@ def run(args) -> dict:
         interleaved = _interleaved_c(builds, cases, max(1, args.c_reps // 10), 4 * args.repeats)
         for r in rows:
             r["c_ns_interleaved"] = interleaved["c_ns"]["default"][r["controller"]]
-            r["c_ns_lanes_interleaved"] = interleaved["c_ns"]["lanes"][r["controller"]]
-            r["lanes_over_default"] = interleaved["ratio_to_first"]["lanes"][r["controller"]]
+            for build in ("lanes", "avx") if "avx" in builds else ("lanes",):
+                r[f"c_ns_{build}_interleaved"] = interleaved["c_ns"][build][r["controller"]]
+                r[f"{build}_over_default"] = interleaved["ratio_to_first"][build][r["controller"]]
         rates = rng.uniform(-0.05, 0.05, size=(args.points, 2))
         mode_ns = statistics.median(lib.bench_modes(args.points, np.ascontiguousarray(rates).ctypes.data, args.c_reps)
                                     for _ in range(args.repeats))  # fmt: skip
@@ -476,7 +493,9 @@ def summarise(result: dict) -> dict:
             continue
         med = {k: statistics.median(r[k] for r in rows) for k in rows[0] if isinstance(rows[0][k], (int, float)) and k != "mode"}
         med["c_ns_max"] = max(r["c_ns"] for r in rows)
-        for build, key in (("default", "c_ns_interleaved"), ("lanes", "c_ns_lanes_interleaved")):
+        for build, key in (("default", "c_ns_interleaved"), ("lanes", "c_ns_lanes_interleaved"), ("avx", "c_ns_avx_interleaved")):
+            if build not in result["interleaved_c"]["medians_per_round"]:
+                continue
             per_round = result["interleaved_c"]["medians_per_round"][build][loop]
             med[f"{key}_round_min"], med[f"{key}_round_max"] = min(per_round), max(per_round)
         med["c_ns_worst_sampled_max"] = max(r["c_ns_worst_sampled"] for r in rows)
@@ -486,6 +505,7 @@ def summarise(result: dict) -> dict:
             "c_ns_vs_goal_200ns": med["c_ns"] / GOALS["c_attitude_ns"],
             "c_ns_interleaved_vs_goal_200ns": med["c_ns_interleaved"] / GOALS["c_attitude_ns"],
             "c_ns_lanes_interleaved_vs_goal_200ns": med["c_ns_lanes_interleaved"] / GOALS["c_attitude_ns"],
+            "c_ns_avx_interleaved_vs_goal_200ns": med.get("c_ns_avx_interleaved", float("nan")) / GOALS["c_attitude_ns"],
             "daqp_internal_over_c": 1e3 * med["daqp_internal_us"] / med["c_ns"],
             "py_native_us_vs_goal_3us": med["py_native_us"] / GOALS["python_single_us"],
             "daqp_python_over_py_native": med["daqp_python_us"] / med["py_native_us"],
@@ -503,20 +523,25 @@ def summarise(result: dict) -> dict:
     return out
 
 
+def _avx_cell(r: dict) -> str:
+    """The AVX build's ns (ratio to the default build), or "-" where it was not built."""
+    return f"{r['c_ns_avx_interleaved']:.1f} ({r['avx_over_default']:.3f})" if "c_ns_avx_interleaved" in r else "-"
+
+
 def markdown(result: dict, summary: dict) -> str:
     lines = [
         f"Command: `python benchmarks/runtime.py --tables {result['tables']}` "
         f"(tables sha256 {result['sha256'][:16]}..., {result['machine']['platform']}, Python {result['machine']['python']}, "
         f"{result['machine']['cpus']} CPUs, load average at the end {', '.join(f'{x:.1f}' for x in result['machine']['load_average'] or [])})",
         "",
-        "| controller | C ns | C ns, interleaved rounds | C ns, 4 lanes, interleaved (ratio) | C ns worst sampled (tests) | C ns bound (tests) | Python native us | Python numpy us | "
+        "| controller | C ns | C ns, interleaved rounds | C ns, 4 lanes, interleaved (ratio) | C ns, 4 lanes in AVX, interleaved (ratio) | C ns worst sampled (tests) | C ns bound (tests) | Python native us | Python numpy us | "
         "batch M/s (C) | batch M/s (C, 1 thread) | batch M/s (numpy) | OSQP us | DAQP Python us | DAQP internal us | "
         "DAQP internal / C, paired | bytes double | bytes float |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in result["controllers"]:
         lines.append(
-            f"| {r['controller']} | {r['c_ns']:.1f} | {r['c_ns_interleaved']:.1f} | {r['c_ns_lanes_interleaved']:.1f} ({r['lanes_over_default']:.3f}) | {r['c_ns_worst_sampled']:.1f} ({r['tests_worst_sampled']}) | "
+            f"| {r['controller']} | {r['c_ns']:.1f} | {r['c_ns_interleaved']:.1f} | {r['c_ns_lanes_interleaved']:.1f} ({r['lanes_over_default']:.3f}) | {_avx_cell(r)} | {r['c_ns_worst_sampled']:.1f} ({r['tests_worst_sampled']}) | "
             f"{r['c_ns_worst_bound']:.1f} ({r['tests_bound']}) | {r['py_native_us']:.2f} | {r['py_numpy_us']:.1f} | "
             f"{r['batch_per_s'] / 1e6:.2f} | {r['batch_1t_per_s'] / 1e6:.2f} | {r['numpy_batch_per_s'] / 1e6:.3f} | {r['osqp_us']:.0f} | {r['daqp_python_us']:.2f} | {r['daqp_internal_us']:.2f} | "
             f"{r['daqp_internal_over_c_paired']:.1f}x | {r['bytes_double']} | {r['bytes_float']} |"
@@ -549,9 +574,14 @@ def markdown(result: dict, summary: dict) -> str:
          lambda s: f"{s['median']['c_ns_interleaved']:.1f} ns ({s['ratios']['c_ns_interleaved_vs_goal_200ns']:.2f} of the goal); {s['median']['c_ns_interleaved_round_min']:.1f} / {s['median']['c_ns_interleaved_round_max']:.1f} ns"),
         ("the same, the build with UQH_EMPC_SUM_LANES=4 (decision R-3; median of the per-mode paired ratios to the default build)",
          lambda s: f"{s['median']['c_ns_lanes_interleaved']:.1f} ns ({s['ratios']['c_ns_lanes_interleaved_vs_goal_200ns']:.2f} of the goal); {s['median']['c_ns_lanes_interleaved_round_min']:.1f} / {s['median']['c_ns_lanes_interleaved_round_max']:.1f} ns; {s['median']['lanes_over_default']:.3f}"),
+        ("the same, the build with UQH_EMPC_SUM_LANES=4 -mavx (decision R-5: the lanes in AVX registers; median of the per-mode paired ratios to the default build)",
+         lambda s: (f"{s['median']['c_ns_avx_interleaved']:.1f} ns ({s['ratios']['c_ns_avx_interleaved_vs_goal_200ns']:.2f} of the goal); {s['median']['c_ns_avx_interleaved_round_min']:.1f} / {s['median']['c_ns_avx_interleaved_round_max']:.1f} ns; {s['median']['avx_over_default']:.3f}"
+                    if "c_ns_avx_interleaved" in s["median"] else "not built (no AVX)")),
         ("C worst case over the half-plane tests (sampled / bound)", lambda s: f"{s['median']['c_ns_worst_sampled_max']:.1f} / {s['median']['c_ns_worst_bound_max']:.1f} ns"),
         ("C >= 7x faster than DAQP's internal solve (ratio of the medians; median of the paired per-mode ratios)",
          lambda s: f"{s['ratios']['daqp_internal_over_c']:.1f}x; {s['median']['daqp_internal_over_c_paired']:.1f}x paired"),
+        ("the same against the AVX lanes build (median of the paired per-mode ratios)",
+         lambda s: f"{s['median']['daqp_internal_over_c_avx_paired']:.1f}x paired" if "daqp_internal_over_c_avx_paired" in s["median"] else "not built (no AVX)"),
         ("Python single call <= 3 us (native)", lambda s: f"{s['median']['py_native_us']:.2f} us ({s['ratios']['py_native_us_vs_goal_3us']:.2f} of the goal)"),
         ("Python single >= 3x faster than DAQP from Python", lambda s: f"{s['ratios']['daqp_python_over_py_native']:.1f}x (numpy path {s['ratios']['daqp_python_over_py_numpy']:.2f}x)"),
         (f"batch >= 2e6 first moves/s (C, {result['batch_threads']} threads)", lambda s: f"{s['median']['batch_per_s'] / 1e6:.2f} M/s ({s['ratios']['batch_vs_goal_2e6']:.2f} of the goal)"),

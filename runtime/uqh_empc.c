@@ -2,9 +2,20 @@
  * uqh_empc.c - embeddable C99 evaluator of the uqh-empc explicit MPC tables.
  * See uqh_empc.h for the API and docs/table-format.md for the contract implemented here.
  *
- * No malloc, no stdio, no recursion, no libm; only <stdint.h> and <stddef.h>.
+ * No malloc, no stdio, no recursion, no libm; only <stdint.h> and <stddef.h> (and <immintrin.h>
+ * in the four-lane build where the compiler targets AVX).
  */
 #include "uqh_empc.h"
+
+/* The four-lane sums in one AVX register, where the compiler targets AVX (-mavx, -mavx2,
+ * -march=native on an x86-64 that has it) and the compute precision is double: the same lanes,
+ * the same additions in the same order as the scalar four-lane sums, so the same results bit for
+ * bit, with a quarter of the multiplications, additions and loads. UQH_EMPC_NO_SIMD keeps the
+ * scalar lanes. The only header beyond <stdint.h> and <stddef.h>, and only then. */
+#if defined(UQH_EMPC_SUM_LANES) && defined(__AVX__) && !defined(UQH_EMPC_USE_FLOAT) && !defined(UQH_EMPC_NO_SIMD)
+#define UQH_EMPC_AVX_LANES 1
+#include <immintrin.h>
+#endif
 
 /* The regions and the offsets are int32 and returned as int (uqh_empc_region,
  * uqh_empc_worst_case_tests): int must hold them (C99 only promises 16 bits). */
@@ -112,9 +123,14 @@ static int uqh_empc_descriptor_ok(const uqh_empc_controller *c)
  * right). Four chains of additions a quarter as long as one, so that a decision that depends on
  * the sum is known sooner. One jump on n into a written-out sum per n (C evaluates + from left
  * to right and, without -ffast-math, keeps the grouping written here); a loop beyond 16. */
+#ifdef UQH_EMPC_AVX_LANES
+#define UQH_EMPC_DOT_LANES uqh_empc_dot_lanes /* below 8 terms (the AVX sum below takes the others) */
+#else
+#define UQH_EMPC_DOT_LANES uqh_empc_dot
+#endif
 #define UQH_EMPC_T(i) ((uqh_empc_real)a[i] * t[i])
 #define UQH_EMPC_LANES(s0, s1, s2, s3) (((s0) + (s1)) + ((s2) + (s3)))
-static inline uqh_empc_real uqh_empc_dot(const uqh_empc_store *a, const uqh_empc_real *t, int32_t n)
+static inline uqh_empc_real UQH_EMPC_DOT_LANES(const uqh_empc_store *a, const uqh_empc_real *t, int32_t n)
 {
     uqh_empc_real s[4];
     int32_t i;
@@ -203,6 +219,51 @@ static inline uqh_empc_real uqh_empc_dot(const uqh_empc_store *a, const uqh_empc
 }
 #undef UQH_EMPC_T
 #undef UQH_EMPC_LANES
+#ifdef UQH_EMPC_AVX_LANES
+#ifdef UQH_EMPC_STORAGE_FLOAT
+#define UQH_EMPC_LOAD4(p) _mm256_cvtps_pd(_mm_loadu_ps(p))
+#define UQH_EMPC_LOAD2(p) _mm_cvtps_pd(_mm_castsi128_ps(_mm_loadl_epi64((const __m128i *)(const void *)(p))))
+#else
+#define UQH_EMPC_LOAD4(p) _mm256_loadu_pd(p)
+#define UQH_EMPC_LOAD2(p) _mm_loadu_pd(p)
+#endif
+/* the products of terms i .. i + 3, and v plus them */
+#define UQH_EMPC_V(i) _mm256_mul_pd(UQH_EMPC_LOAD4(a + (i)), _mm256_loadu_pd(t + (i)))
+#define UQH_EMPC_ADD(v, i) _mm256_add_pd((v), UQH_EMPC_V(i))
+
+/* v with the last m = 1, 2, 3 products (a[0 .. m) * t[0 .. m)) added to its first m lanes; the
+ * other lanes kept as they are (a blend, so that a lane's -0 stays -0 as in the scalar sums);
+ * nothing read beyond a[m - 1] */
+static inline __m256d uqh_empc_tail(__m256d v, const uqh_empc_store *a, const uqh_empc_real *t, int32_t m)
+{
+    const __m128d zero = _mm_setzero_pd();
+    __m128d lo = m == 1 ? _mm_set_sd((uqh_empc_real)a[0] * t[0]) : _mm_mul_pd(UQH_EMPC_LOAD2(a), _mm_loadu_pd(t));
+    __m128d hi = m == 3 ? _mm_set_sd((uqh_empc_real)a[2] * t[2]) : zero;
+    const __m256d w = _mm256_add_pd(v, _mm256_insertf128_pd(_mm256_castpd128_pd256(lo), hi, 1));
+    return m == 1 ? _mm256_blend_pd(v, w, 1) : m == 2 ? _mm256_blend_pd(v, w, 3) : _mm256_blend_pd(v, w, 7);
+}
+
+/* The four-lane sum above with lane k in element k of one register (n >= 8; fewer terms: the
+ * scalar lanes): four products per step, the last n mod 4 added to the first lanes only
+ * (uqh_empc_tail); then (s0 + s1) + (s2 + s3) by one horizontal addition. */
+static inline uqh_empc_real uqh_empc_dot(const uqh_empc_store *a, const uqh_empc_real *t, int32_t n)
+{
+    __m256d v;
+    int32_t i;
+    if (n < 8) {
+        return uqh_empc_dot_lanes(a, t, n); /* one or two steps: the scalar lanes are as quick */
+    }
+    v = UQH_EMPC_ADD(UQH_EMPC_V(0), 4);
+    for (i = 8; i + 4 <= n; i += 4) {
+        v = UQH_EMPC_ADD(v, i);
+    }
+    if ((n & 3) != 0) {
+        v = uqh_empc_tail(v, a + (n & ~3), t + (n & ~3), n & 3);
+    }
+    v = _mm256_hadd_pd(v, v); /* (s0 + s1, s0 + s1, s2 + s3, s2 + s3) */
+    return _mm_cvtsd_f64(_mm_add_sd(_mm256_castpd256_pd128(v), _mm256_extractf128_pd(v, 1)));
+}
+#endif /* UQH_EMPC_AVX_LANES */
 #else
 /* sum_{i<n} a[i] * t[i], left to right.
  *
@@ -510,7 +571,21 @@ static int32_t uqh_empc_normalise_locate(const uqh_empc_controller *c, const uqh
     /* One pass: a non-finite theta_i gives a non-finite or NaN t_i, which fails the box test
      * (false for a NaN); so only a failed pass asks which status applies, in the contract's
      * order: any non-finite component first, then the box (also a corrupted centre or scale). */
-    for (i = 0; i < n; ++i) {
+    i = 0;
+#ifdef UQH_EMPC_AVX_LANES
+    {   /* four components per step, the same operations; a failed test is left to the loop below */
+        const __m256d hi = _mm256_set1_pd(limit), lo = _mm256_set1_pd(-limit);
+        for (; i + 4 <= n; i += 4) {
+            const __m256d x = _mm256_mul_pd(_mm256_sub_pd(_mm256_loadu_pd(theta + i), UQH_EMPC_LOAD4(c->center + i)),
+                                            UQH_EMPC_LOAD4(c->inv_scale + i));
+            _mm256_storeu_pd(t + i, x);
+            if (_mm256_movemask_pd(_mm256_and_pd(_mm256_cmp_pd(x, hi, _CMP_LE_OQ), _mm256_cmp_pd(x, lo, _CMP_GE_OQ))) != 15) {
+                break;
+            }
+        }
+    }
+#endif
+    for (; i < n; ++i) {
         const uqh_empc_real x = (theta[i] - (uqh_empc_real)c->center[i]) * (uqh_empc_real)c->inv_scale[i];
         t[i] = x;
         if (!(x <= limit && x >= -limit)) { /* two tests taken the same way (|x| would be a guess on the sign) */

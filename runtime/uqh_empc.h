@@ -7,7 +7,8 @@
  * docs/table-format.md ("Point location (the runtime contract)", schema 3) operation for
  * operation, so the double build is bit-for-bit equal to a scalar reference loop.
  *
- * Needs only <stdint.h> and <stddef.h>: no malloc, no stdio, no recursion, no libm.
+ * Needs only <stdint.h> and <stddef.h> (and <immintrin.h> in the AVX lanes build, below): no
+ * malloc, no stdio, no recursion, no libm.
  * Every call is bounded (the tree walk by the recorded depth, the list checks by the
  * array lengths) and every index is checked against the array lengths of the
  * descriptor, so a corrupted descriptor returns UQH_EMPC_STATUS_BAD_TABLE instead of
@@ -30,7 +31,13 @@
  *                            additions, 6-10 % faster first moves on the attitude modes of an
  *                            AMD Zen 4 (benchmarks/BENCHMARKS.md); results equal to the default
  *                            build within rounding (the same region except within rounding of
- *                            a split or facet), bit for bit only with a reference in the same order
+ *                            a split or facet), bit for bit only with a reference in the same order.
+ *                            Where the compiler targets AVX (-mavx, -mavx2, -march=native on a
+ *                            processor with it) and the compute is double, the lanes are the four
+ *                            elements of one AVX register: the same sums bit for bit, 0.81-0.84
+ *                            of the scalar lanes' time per attitude first move on a Zen 3
+ *                            (benchmarks/BENCHMARKS.md; includes <immintrin.h>, nothing else)
+ *   UQH_EMPC_NO_SIMD         keep the scalar lanes where the compiler targets AVX
  * Do not compile with -ffast-math (or -ffinite-math-only): the finiteness test and the
  * operation order rely on IEEE semantics. Use -ffp-contract=off for results equal to
  * the contract's reference bit for bit (no fused multiply-add).
@@ -45,7 +52,10 @@
 extern "C" {
 #endif
 
-/* 5.3: axis splits: the descriptor gains len_tree_axis and tree_axis, the axis of every split
+/* 5.4: the four-lane sums (UQH_EMPC_SUM_LANES=4) and the normalisation in AVX registers where the
+ * compiler targets AVX and the compute is double: the same operations in the same order, the same
+ * results bit for bit as the scalar lanes; the descriptor and the default build unchanged.
+ * 5.3: axis splits: the descriptor gains len_tree_axis and tree_axis, the axis of every split
  * row that is a unit vector (-1 for the others; NULL: none marked). The walk decides such a
  * split by t_i <= c (the row's sum 1 * t_i plus zero terms has that value), without the dot
  * product's loads and chain of additions: the same decisions, the same results
@@ -72,7 +82,7 @@ extern "C" {
  * 3.0: uqh_empc_evaluate returns the status and writes the (int64) law index to an
  * out-parameter (2.x returned the law index as an int, limited to 2^31 - 1). */
 #define UQH_EMPC_VERSION_MAJOR 5
-#define UQH_EMPC_VERSION_MINOR 3
+#define UQH_EMPC_VERSION_MINOR 4
 /** Table-format schema the evaluator implements (docs/table-format.md). */
 #define UQH_EMPC_SCHEMA 3
 

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from crt_support import PRECISIONS, CLib, _build_mini, _compiler, _declare, _loads, compile_library
+from crt_support import PRECISIONS, CLib, _build_mini, _compiler, _declare, _loads, avx_runs, compile_library
 
 
 def _mini_tables(fallback: Path):
@@ -78,6 +78,8 @@ def clibs(cc, exports, tmp_path_factory):
     def get(name: str) -> CLib:
         if name not in cache:
             defines, storage = PRECISIONS[name]
+            if "-mavx" in defines and not avx_runs(cc):
+                pytest.skip(f"{name}: the compiler cannot target AVX or this processor has none")
             path = compile_library(cc, exports[storage], root / f"lib-{name}.so", defines)
             lib = ctypes.CDLL(str(path))
             _declare(lib)

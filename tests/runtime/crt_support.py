@@ -5,6 +5,7 @@ operation order (docs/table-format.md, "Point location")."""
 from __future__ import annotations
 
 import ctypes
+import functools
 import math
 import os
 import shutil
@@ -39,7 +40,19 @@ PRECISIONS = {
     "float-storage": (["-DUQH_EMPC_STORAGE_FLOAT"], "float"),
     "float": (["-DUQH_EMPC_USE_FLOAT", "-DUQH_EMPC_STORAGE_FLOAT"], "float"),
     "double-lanes": (["-DUQH_EMPC_SUM_LANES=4"], "double"),
+    # the four-lane sums in AVX registers (needs avx_runs), and the scalar lanes they must equal
+    "double-lanes-avx": (["-DUQH_EMPC_SUM_LANES=4", "-mavx"], "double"),  # native.AVX_LANES_FLAGS
+    "float-storage-lanes": (["-DUQH_EMPC_SUM_LANES=4", "-DUQH_EMPC_STORAGE_FLOAT"], "float"),
+    "float-storage-lanes-avx": (["-DUQH_EMPC_SUM_LANES=4", "-DUQH_EMPC_STORAGE_FLOAT", "-mavx"], "float"),
 }
+
+
+@functools.lru_cache(maxsize=None)
+def avx_runs(cc: str) -> bool:
+    """Whether ``cc -mavx`` builds and this processor runs AVX code (``native.avx_lanes_runs``, once per compiler)."""
+    from uqh_empc.runtime import native
+
+    return native.avx_lanes_runs(cc)
 
 
 def _compiler() -> str | None:

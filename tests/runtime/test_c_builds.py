@@ -1,5 +1,5 @@
 """The C runtime as code: its header mirrors ``Status``, it needs nothing but <stdint.h> and
-<stddef.h>, it builds as C99 (strict flags), under AddressSanitizer + UBSan and as C++, a
+<stddef.h> (and <immintrin.h> in the AVX lanes build), it builds as C99 (strict flags), under AddressSanitizer + UBSan and as C++, a
 corrupted descriptor returns BAD_TABLE, and the example program replays the golden vectors."""
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ import pytest
 
 from mpt.tree import walk as tree_walk
 
-from crt_support import FIELD, FIELDS, RUNTIME, SEED, SHIM_DIR, STRICT, data_sources, run, sample_box
+from crt_support import FIELD, FIELDS, RUNTIME, SEED, SHIM_DIR, STRICT, avx_runs, data_sources, run, sample_box
 from uqh_empc.runtime import Status
 from uqh_empc.runtime import tableformat as fmt
 
@@ -40,10 +40,16 @@ def test_runtime_includes_only_stdint_and_stddef(cc, tmp_path):
         code = re.sub(r"/\*.*?\*/", "", text, flags=re.S)
         for banned in ("malloc", "free(", "printf", "FILE", "math.h", "sqrt", "fabs", "isnan", "isfinite", "goto"):
             assert banned not in code, f"{path.name} uses {banned}"
-    assert includes == {"<stddef.h>", "<stdint.h>", '"uqh_empc.h"'}
+    assert includes == {"<stddef.h>", "<stdint.h>", '"uqh_empc.h"', "<immintrin.h>"}
+    # <immintrin.h> only in the four-lane build where the compiler targets AVX (its intrinsics are inline)
+    guard = re.search(r"^#if (.*)\n#define UQH_EMPC_AVX_LANES 1\n#include <immintrin.h>\n#endif", SOURCE.read_text(), re.M)
+    assert guard and "defined(UQH_EMPC_SUM_LANES) && defined(__AVX__)" in guard.group(1)
+    assert "immintrin" not in HEADER.read_text().split("*/", 1)[1]
     # freestanding, no library: nothing undefined is left in the object
     obj = tmp_path / "uqh_empc.o"
-    for defines in ([], ["-DUQH_EMPC_USE_FLOAT", "-DUQH_EMPC_STORAGE_FLOAT"]):
+    builds = [[], ["-DUQH_EMPC_USE_FLOAT", "-DUQH_EMPC_STORAGE_FLOAT"]]
+    builds += [["-DUQH_EMPC_SUM_LANES=4", "-mavx"]] if avx_runs(cc) else []
+    for defines in builds:
         run([cc, *STRICT, "-O2", "-ffreestanding", *defines, "-c", str(SOURCE), "-o", str(obj)])
         nm = shutil.which("nm")
         if nm is not None:
@@ -296,13 +302,19 @@ def test_wrong_storage_setting_stops_the_build(cc, exports, tmp_path):
 
 
 def test_sum_lanes_setting(cc, tmp_path):
-    """``UQH_EMPC_SUM_LANES=4`` builds strict as C99 and as C++ (its results: test_c_evaluate's
-    test_four_lane_sums); another lane count stops the build."""
+    """``UQH_EMPC_SUM_LANES=4`` builds strict as C99 and as C++, also with AVX (its results:
+    test_c_evaluate's test_four_lane_sums); another lane count stops the build."""
     run([cc, *STRICT, "-DUQH_EMPC_SUM_LANES=4", f"-I{RUNTIME}", "-c", str(SOURCE), "-o", str(tmp_path / "lanes.o")])
     cxx = shutil.which("c++")
     if cxx is not None:
         run([cxx, "-x", "c++", "-std=c++17", "-Wall", "-Wextra", "-Werror", "-pedantic", "-DUQH_EMPC_SUM_LANES=4",
              f"-I{RUNTIME}", "-c", str(SOURCE), "-o", str(tmp_path / "lanes-cpp.o")])  # fmt: skip
+    if avx_runs(cc):  # the lanes in AVX registers: strict C99 and C++ too
+        run([cc, *STRICT, "-DUQH_EMPC_SUM_LANES=4", "-mavx", f"-I{RUNTIME}", "-c", str(SOURCE), "-o",
+             str(tmp_path / "lanes-avx.o")])  # fmt: skip
+        if cxx is not None:
+            run([cxx, "-x", "c++", "-std=c++17", "-Wall", "-Wextra", "-Werror", "-pedantic", "-DUQH_EMPC_SUM_LANES=4",
+                 "-mavx", f"-I{RUNTIME}", "-c", str(SOURCE), "-o", str(tmp_path / "lanes-avx-cpp.o")])  # fmt: skip
     proc = subprocess.run([cc, *STRICT, "-DUQH_EMPC_SUM_LANES=2", f"-I{RUNTIME}", "-c", str(SOURCE), "-o",
                            str(tmp_path / "x.o")], capture_output=True, text=True)  # fmt: skip
     assert proc.returncode != 0 and "only 4 lanes are implemented" in proc.stderr
@@ -316,12 +328,17 @@ def _sanitizer_available(cc, tmp_path) -> bool:
     return proc.returncode == 0 and subprocess.run([str(tmp_path / "probe")]).returncode == 0
 
 
-def test_sanitizers_corrupted_descriptors_and_golden_vectors(cc, exports, tmp_path):
+@pytest.mark.parametrize("build", [[], ["-DUQH_EMPC_SUM_LANES=4", "-mavx"]], ids=["default", "lanes-avx"])
+def test_sanitizers_corrupted_descriptors_and_golden_vectors(cc, exports, tmp_path, build):
     """AddressSanitizer + UBSan: random parameters, exact-size clones and corrupted descriptors
-    (tests/runtime/c/fuzz_main.c), and the golden vectors."""
+    (tests/runtime/c/fuzz_main.c), and the golden vectors; in the default build and in the
+    four-lane build with AVX (its loads read no element beyond a row or theta)."""
     if not _sanitizer_available(cc, tmp_path):
         pytest.skip("the compiler cannot build with -fsanitize=address,undefined here")
-    flags = [*STRICT, "-O1", "-g", "-fsanitize=address,undefined", "-fno-sanitize-recover=all", "-fno-omit-frame-pointer"]
+    if build and not avx_runs(cc):
+        pytest.skip("the compiler cannot target AVX or this processor has none")
+    flags = [*STRICT, *build, "-O1", "-g", "-fsanitize=address,undefined", "-fno-sanitize-recover=all",
+             "-fno-omit-frame-pointer"]  # fmt: skip
     env = {"ASAN_OPTIONS": "detect_leaks=1:abort_on_error=0", "UBSAN_OPTIONS": "print_stacktrace=1:halt_on_error=1",
            "PATH": "/usr/bin:/bin"}  # fmt: skip
     export = exports["double"]

@@ -132,11 +132,13 @@ def test_double_against_numpy_on_random_parameters(table_set, clibs, random_case
     print("region mismatches / max du0 error (of the law scale) / fraction bit-identical to numpy:", report)
 
 
-def test_four_lane_sums(table_set, clibs, random_cases):
-    """A build with ``UQH_EMPC_SUM_LANES=4``: bit for bit the contract's point location with the
-    four-lane sums (scalar and vectorised references); against the contract's left-to-right
-    sums the same region and law except within rounding of a decision, du0 within DOUBLE_RTOL."""
-    lib = clibs("double-lanes")
+@pytest.mark.parametrize("name", ["double-lanes", "double-lanes-avx"])
+def test_four_lane_sums(table_set, clibs, random_cases, name):
+    """A build with ``UQH_EMPC_SUM_LANES=4`` (scalar lanes, or the lanes in AVX registers): bit for
+    bit the contract's point location with the four-lane sums (scalar and vectorised references);
+    against the contract's left-to-right sums the same region and law except within rounding of a
+    decision, du0 within DOUBLE_RTOL."""
+    lib = clibs(name)
     report = []
     for table in _controllers(table_set):
         name = f"{table.loop}-{table.mode}"
@@ -210,6 +212,38 @@ def test_axis_marks_change_no_result(table_set, clibs, random_cases, name):
             np.testing.assert_array_equal(got, want, err_msg=f"{table.loop}-{table.mode}")
         assert np.all(fast[0] >= 0)
     assert marked > 0, "no axis split in the table set: the marks are not exercised"
+
+
+def _zero_components(table, rng: np.random.Generator, count: int) -> np.ndarray:
+    """Parameters with components exactly at the box centre (t_i = 0: products +-0, lanes that sum
+    to -0), the centre itself first."""
+    theta = sample_box(table, rng, count)
+    centre = table.arrays["center"]
+    zero = rng.uniform(size=theta.shape) < 0.5
+    zero[0] = True
+    return np.where(zero, centre, theta)
+
+
+@pytest.mark.parametrize("storage", ["double", "float-storage"])
+def test_avx_lanes_equal_the_scalar_lanes(table_set, clibs, random_cases, storage):
+    """The four-lane sums in AVX registers (``-mavx``) are the scalar four-lane sums: the same
+    status, region, laws and du0 bit for bit (also the sign of a zero), in double and in float
+    storage, on uniform parameters, parameters at the box faces and at axis-split thresholds,
+    components at the centre (zero products) and non-finite inputs."""
+    suffix = "" if storage == "double" else "float-storage-"
+    scalar, avx = clibs(f"{suffix or 'double-'}lanes"), clibs(f"{suffix or 'double-'}lanes-avx")
+    for table in _controllers(table_set):
+        rng = _rng(table, 11)
+        theta = np.vstack([random_cases[(table.loop, table.mode)][0][:N_LANES], _faces(table, rng, 500),
+                           _near_axis_splits(table, rng, 1000), _zero_components(table, rng, 2000),
+                           _non_finite(table, rng)])  # fmt: skip
+        want = scalar.evaluate(scalar.controller(table.loop, table.mode), theta, table.n_u)
+        got = avx.evaluate(avx.controller(table.loop, table.mode), theta, table.n_u)
+        name = f"{table.loop}-{table.mode} ({storage})"
+        for g, w in zip(got, want):
+            np.testing.assert_array_equal(g, w, err_msg=name)
+        np.testing.assert_array_equal(got[1].view(np.uint64), want[1].view(np.uint64), err_msg=f"{name}: du0 bits")
+        assert np.count_nonzero(want[0] >= 0) > N_LANES, name
 
 
 def test_pass_two_takes_the_least_violated_region(table_set, clibs):

@@ -189,6 +189,42 @@ def _compiler() -> str | None:
     return shutil.which(os.environ.get("CC") or "cc")
 
 
+AVX_LANES_FLAGS = ("-DUQH_EMPC_SUM_LANES=4", "-mavx")
+"""The build of the C runtime with the four-lane sums in AVX registers (decision R-5)."""
+_AVX_PROBE = """#include <immintrin.h>
+int main(void)
+{
+    volatile double x = 1.0;
+    __m256d v = _mm256_set1_pd(x);
+    v = _mm256_hadd_pd(_mm256_mul_pd(v, v), v);
+    return _mm256_movemask_pd(v) == 0 && _mm_cvtsd_f64(_mm256_castpd256_pd128(v)) == 2.0 ? 0 : 1;
+}
+"""
+
+
+def avx_lanes_runs(cc: str | None = None) -> bool:
+    """Whether the C compiler ``cc`` (default ``$CC``, else ``cc``) builds with :data:`AVX_LANES_FLAGS`
+    and this processor runs AVX code: a probe program is compiled and run in a temporary directory.
+
+    Returns
+    -------
+    bool
+        False without a compiler, for a compiler that cannot target AVX (not x86) or a processor
+        without AVX (the probe stops on an illegal instruction).
+    """
+    cc = cc or _compiler()
+    if cc is None:
+        return False
+    with tempfile.TemporaryDirectory(prefix="uqh-empc-avx-") as tmp:
+        src, exe = Path(tmp) / "probe.c", Path(tmp) / "probe"
+        src.write_text(_AVX_PROBE, encoding="ascii")
+        try:
+            built = subprocess.run([cc, "-std=c99", "-mavx", str(src), "-o", str(exe)], capture_output=True, timeout=60)
+            return built.returncode == 0 and subprocess.run([str(exe)], capture_output=True, timeout=60).returncode == 0
+        except (OSError, subprocess.SubprocessError):
+            return False
+
+
 def _suffix() -> str:
     return ".dll" if sys.platform == "win32" else ".dylib" if sys.platform == "darwin" else ".so"
 
