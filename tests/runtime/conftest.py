@@ -78,7 +78,7 @@ def clibs(cc, exports, tmp_path_factory):
     def get(name: str) -> CLib:
         if name not in cache:
             defines, storage = PRECISIONS[name]
-            if "-mavx" in defines and not avx_runs(cc):
+            if name.endswith("-avx") and not avx_runs(cc):
                 pytest.skip(f"{name}: the compiler cannot target AVX or this processor has none")
             path = compile_library(cc, exports[storage], root / f"lib-{name}.so", defines)
             lib = ctypes.CDLL(str(path))

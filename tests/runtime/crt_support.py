@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 
 from uqh_empc.export_c import law_scale  # noqa: F401  (re-exported for the test modules)
+from uqh_empc.runtime.native import AVX_LANES_FLAGS
 from uqh_empc.runtime.tableformat import LIST_LEAF
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -41,9 +42,9 @@ PRECISIONS = {
     "float": (["-DUQH_EMPC_USE_FLOAT", "-DUQH_EMPC_STORAGE_FLOAT"], "float"),
     "double-lanes": (["-DUQH_EMPC_SUM_LANES=4"], "double"),
     # the four-lane sums in AVX registers (needs avx_runs), and the scalar lanes they must equal
-    "double-lanes-avx": (["-DUQH_EMPC_SUM_LANES=4", "-mavx"], "double"),  # native.AVX_LANES_FLAGS
+    "double-lanes-avx": ([*AVX_LANES_FLAGS], "double"),
     "float-storage-lanes": (["-DUQH_EMPC_SUM_LANES=4", "-DUQH_EMPC_STORAGE_FLOAT"], "float"),
-    "float-storage-lanes-avx": (["-DUQH_EMPC_SUM_LANES=4", "-DUQH_EMPC_STORAGE_FLOAT", "-mavx"], "float"),
+    "float-storage-lanes-avx": ([*AVX_LANES_FLAGS, "-DUQH_EMPC_STORAGE_FLOAT"], "float"),
 }
 
 

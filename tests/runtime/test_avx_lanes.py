@@ -14,7 +14,7 @@ import ctypes
 import numpy as np
 import pytest
 
-from crt_support import SEED, CLib, _declare, avx_runs, compile_library, reference_ordered, sample_box
+from crt_support import AVX_LANES_FLAGS, SEED, CLib, _declare, avx_runs, compile_library, reference_ordered, sample_box
 from uqh_empc.runtime import ControllerTable, TableSet
 
 WIDTHS = (8, 9, 10, 11, 13, 15, 16, 17)
@@ -77,8 +77,8 @@ def resized(table_set, cc, tmp_path_factory):
             export = root / f"export-{n}-{precision}"
             export_c(one, export, precision)
             storage = ["-DUQH_EMPC_STORAGE_FLOAT"] if precision == "float" else []
-            for build, flags in (("scalar", []), ("avx", ["-mavx"])):
-                defines = ["-DUQH_EMPC_SUM_LANES=4", "-DUQH_EMPC_MAX_THETA=20", *storage, *flags]
+            for build, flags in (("scalar", ["-DUQH_EMPC_SUM_LANES=4"]), ("avx", [*AVX_LANES_FLAGS])):
+                defines = [*flags, "-DUQH_EMPC_MAX_THETA=20", *storage]
                 path = compile_library(cc, export, root / f"lib-{n}-{precision}-{build}.so", defines)
                 lib = ctypes.CDLL(str(path))
                 _declare(lib)

@@ -1,6 +1,7 @@
 """The C runtime as code: its header mirrors ``Status``, it needs nothing but <stdint.h> and
-<stddef.h> (and <immintrin.h> in the AVX lanes build), it builds as C99 (strict flags), under AddressSanitizer + UBSan and as C++, a
-corrupted descriptor returns BAD_TABLE, and the example program replays the golden vectors."""
+<stddef.h> (and <immintrin.h> in the AVX lanes build), it builds as C99 (strict flags), under
+AddressSanitizer + UBSan and as C++, a corrupted descriptor returns BAD_TABLE, and the example
+program replays the golden vectors."""
 
 from __future__ import annotations
 
@@ -14,7 +15,7 @@ import pytest
 
 from mpt.tree import walk as tree_walk
 
-from crt_support import FIELD, FIELDS, RUNTIME, SEED, SHIM_DIR, STRICT, avx_runs, data_sources, run, sample_box
+from crt_support import AVX_LANES_FLAGS, FIELD, FIELDS, RUNTIME, SEED, SHIM_DIR, STRICT, avx_runs, data_sources, run, sample_box
 from uqh_empc.runtime import Status
 from uqh_empc.runtime import tableformat as fmt
 
@@ -48,7 +49,7 @@ def test_runtime_includes_only_stdint_and_stddef(cc, tmp_path):
     # freestanding, no library: nothing undefined is left in the object
     obj = tmp_path / "uqh_empc.o"
     builds = [[], ["-DUQH_EMPC_USE_FLOAT", "-DUQH_EMPC_STORAGE_FLOAT"]]
-    builds += [["-DUQH_EMPC_SUM_LANES=4", "-mavx"]] if avx_runs(cc) else []
+    builds += [[*AVX_LANES_FLAGS]] if avx_runs(cc) else []
     for defines in builds:
         run([cc, *STRICT, "-O2", "-ffreestanding", *defines, "-c", str(SOURCE), "-o", str(obj)])
         nm = shutil.which("nm")
@@ -310,11 +311,10 @@ def test_sum_lanes_setting(cc, tmp_path):
         run([cxx, "-x", "c++", "-std=c++17", "-Wall", "-Wextra", "-Werror", "-pedantic", "-DUQH_EMPC_SUM_LANES=4",
              f"-I{RUNTIME}", "-c", str(SOURCE), "-o", str(tmp_path / "lanes-cpp.o")])  # fmt: skip
     if avx_runs(cc):  # the lanes in AVX registers: strict C99 and C++ too
-        run([cc, *STRICT, "-DUQH_EMPC_SUM_LANES=4", "-mavx", f"-I{RUNTIME}", "-c", str(SOURCE), "-o",
-             str(tmp_path / "lanes-avx.o")])  # fmt: skip
+        run([cc, *STRICT, *AVX_LANES_FLAGS, f"-I{RUNTIME}", "-c", str(SOURCE), "-o", str(tmp_path / "lanes-avx.o")])
         if cxx is not None:
-            run([cxx, "-x", "c++", "-std=c++17", "-Wall", "-Wextra", "-Werror", "-pedantic", "-DUQH_EMPC_SUM_LANES=4",
-                 "-mavx", f"-I{RUNTIME}", "-c", str(SOURCE), "-o", str(tmp_path / "lanes-avx-cpp.o")])  # fmt: skip
+            run([cxx, "-x", "c++", "-std=c++17", "-Wall", "-Wextra", "-Werror", "-pedantic", *AVX_LANES_FLAGS,
+                 f"-I{RUNTIME}", "-c", str(SOURCE), "-o", str(tmp_path / "lanes-avx-cpp.o")])  # fmt: skip
     proc = subprocess.run([cc, *STRICT, "-DUQH_EMPC_SUM_LANES=2", f"-I{RUNTIME}", "-c", str(SOURCE), "-o",
                            str(tmp_path / "x.o")], capture_output=True, text=True)  # fmt: skip
     assert proc.returncode != 0 and "only 4 lanes are implemented" in proc.stderr
@@ -328,7 +328,7 @@ def _sanitizer_available(cc, tmp_path) -> bool:
     return proc.returncode == 0 and subprocess.run([str(tmp_path / "probe")]).returncode == 0
 
 
-@pytest.mark.parametrize("build", [[], ["-DUQH_EMPC_SUM_LANES=4", "-mavx"]], ids=["default", "lanes-avx"])
+@pytest.mark.parametrize("build", [[], [*AVX_LANES_FLAGS]], ids=["default", "lanes-avx"])
 def test_sanitizers_corrupted_descriptors_and_golden_vectors(cc, exports, tmp_path, build):
     """AddressSanitizer + UBSan: random parameters, exact-size clones and corrupted descriptors
     (tests/runtime/c/fuzz_main.c), and the golden vectors; in the default build and in the

@@ -219,7 +219,7 @@ def avx_lanes_runs(cc: str | None = None) -> bool:
         src, exe = Path(tmp) / "probe.c", Path(tmp) / "probe"
         src.write_text(_AVX_PROBE, encoding="ascii")
         try:
-            built = subprocess.run([cc, "-std=c99", "-mavx", str(src), "-o", str(exe)], capture_output=True, timeout=60)
+            built = subprocess.run([cc, "-std=c99", *AVX_LANES_FLAGS, str(src), "-o", str(exe)], capture_output=True, timeout=60)
             return built.returncode == 0 and subprocess.run([str(exe)], capture_output=True, timeout=60).returncode == 0
         except (OSError, subprocess.SubprocessError):
             return False
