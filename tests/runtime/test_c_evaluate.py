@@ -224,14 +224,13 @@ def _zero_components(table, rng: np.random.Generator, count: int) -> np.ndarray:
     return np.where(zero, centre, theta)
 
 
-@pytest.mark.parametrize("storage", ["double", "float-storage"])
-def test_avx_lanes_equal_the_scalar_lanes(table_set, clibs, random_cases, storage):
+@pytest.mark.parametrize("lanes", ["double-lanes", "float-storage-lanes"])
+def test_avx_lanes_equal_the_scalar_lanes(table_set, clibs, random_cases, lanes):
     """The four-lane sums in AVX registers (``-mavx``) are the scalar four-lane sums: the same
     status, region, laws and du0 bit for bit (also the sign of a zero), in double and in float
     storage, on uniform parameters, parameters at the box faces and at axis-split thresholds,
     components at the centre (zero products) and non-finite inputs."""
-    suffix = "" if storage == "double" else "float-storage-"
-    scalar, avx = clibs(f"{suffix or 'double-'}lanes"), clibs(f"{suffix or 'double-'}lanes-avx")
+    scalar, avx = clibs(lanes), clibs(f"{lanes}-avx")
     for table in _controllers(table_set):
         rng = _rng(table, 11)
         theta = np.vstack([random_cases[(table.loop, table.mode)][0][:N_LANES], _faces(table, rng, 500),
@@ -239,7 +238,7 @@ def test_avx_lanes_equal_the_scalar_lanes(table_set, clibs, random_cases, storag
                            _non_finite(table, rng)])  # fmt: skip
         want = scalar.evaluate(scalar.controller(table.loop, table.mode), theta, table.n_u)
         got = avx.evaluate(avx.controller(table.loop, table.mode), theta, table.n_u)
-        name = f"{table.loop}-{table.mode} ({storage})"
+        name = f"{table.loop}-{table.mode} ({lanes})"
         for g, w in zip(got, want):
             np.testing.assert_array_equal(g, w, err_msg=name)
         np.testing.assert_array_equal(got[1].view(np.uint64), want[1].view(np.uint64), err_msg=f"{name}: du0 bits")
