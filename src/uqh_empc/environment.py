@@ -33,6 +33,9 @@ PINNED_BLAS_CORE = "Haswell"
 
 _PACKAGES = ("numpy", "scipy", "highspy", "clarabel", "osqp", "daqp")
 
+_BLAS_OWNERS = ("numpy", "scipy")
+"""The packages whose bundled OpenBLAS a build's linear algebra runs on."""
+
 _CORENAME_SYMBOLS = (
     "scipy_openblas_get_corename64_", "scipy_openblas_get_corename", "openblas_get_corename64_", "openblas_get_corename",
 )  # fmt: skip
@@ -96,20 +99,25 @@ def _corename(path: str) -> str:
 def blas_kernels() -> dict[str, str]:
     """The kernel set ("core") each OpenBLAS library numpy and scipy loaded runs on in this process.
 
+    Only the libraries of numpy and scipy count: they carry a build's linear algebra. Other
+    packages may bundle an OpenBLAS of their own (scs, a cvxpy dependency, does); whether it is
+    loaded depends on what the process imported before, not on the build, so it is left out.
+
     Returns
     -------
     dict
         ``{"numpy": "Haswell", "scipy": "Haswell"}`` for the wheels' bundled libraries (keyed by the
-        package whose directory holds the library, else by its file name); empty when neither uses
-        OpenBLAS (another BLAS: nothing to pin) or the loaded libraries cannot be listed.
+        package whose directory holds the library); empty when neither uses OpenBLAS (another BLAS:
+        nothing to pin) or the loaded libraries cannot be listed.
     """
     import numpy  # noqa: F401 - loads numpy's BLAS
     import scipy.linalg  # noqa: F401 - loads scipy's
 
     kernels: dict[str, str] = {}
     for path in _loaded_openblas():
-        owner = next((p for p in ("numpy", "scipy") if f"{os.sep}{p}." in path or f"{os.sep}{p}{os.sep}" in path), None)
-        kernels[owner or os.path.basename(path)] = _corename(path)
+        owner = next((p for p in _BLAS_OWNERS if f"{os.sep}{p}." in path or f"{os.sep}{p}{os.sep}" in path), None)
+        if owner is not None:
+            kernels[owner] = _corename(path)
     return kernels
 
 

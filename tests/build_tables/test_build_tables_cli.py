@@ -11,6 +11,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -20,6 +21,7 @@ from uqh_empc.runtime import load_tables
 from uqh_empc.runtime import tableformat as fmt
 
 SMALL = Path(__file__).with_name("small.toml")
+LONG = Path(__file__).with_name("long.toml")
 CLI = [sys.executable, "-m", "uqh_empc.cli"]
 FAST = ["--check-samples", "500"]
 
@@ -167,14 +169,34 @@ def _processes_mentioning(text: str) -> list[int]:
     return found
 
 
+def _wait_for_lines(proc: subprocess.Popen, prefixes: tuple[str, ...], timeout: float) -> list[str]:
+    """Read ``proc``'s stderr until a line starting with each prefix was seen (or it ends, or ``timeout``)."""
+    seen: list[str] = []
+    done = threading.Event()
+
+    def read() -> None:
+        for line in proc.stderr:
+            seen.append(line.decode(errors="replace"))
+            if all(any(s.startswith(p) for s in seen) for p in prefixes):
+                break
+        done.set()
+
+    threading.Thread(target=read, daemon=True).start()
+    done.wait(timeout)
+    return seen
+
+
 def test_a_killed_build_leaves_the_previous_set_intact(small_set, tmp_path):
+    """SIGTERM while a build runs: the long attitude mode of ``long.toml`` is still building when the
+    short altitude modes have reported (a sign on the output, not a fixed sleep)."""
     out, _ = small_set
     target = _copy_set(out, tmp_path / "kept")
     before = files_of(target)
-    proc = subprocess.Popen([*CLI, "build-tables", "--config", str(SMALL), "--out", str(target), "--force", "--jobs", "2",
-                             "--check-samples", "60000"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)  # fmt: skip
-    time.sleep(4.0)
-    assert proc.poll() is None, "the build ended before it could be killed"
+    proc = subprocess.Popen([*CLI, "build-tables", "--config", str(LONG), "--out", str(target), "--force", "--jobs", "2",
+                             "--check-samples", "500"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)  # fmt: skip
+    seen = _wait_for_lines(proc, ("altitude-1: ", "altitude-2: "), timeout=300.0)
+    assert proc.poll() is None, f"the build ended before it could be killed: {''.join(seen)}"
+    assert not any(line.startswith("attitude-1: ") for line in seen), seen
     os.kill(proc.pid, signal.SIGTERM)
     proc.wait(timeout=60)
     assert files_of(target) == before  # the old set, whole

@@ -55,3 +55,16 @@ def test_this_process_is_judged_by_its_loaded_kernels(monkeypatch):
     monkeypatch.setattr(environment, "_pinned_core", lambda: None)  # another processor: no pin
     monkeypatch.setattr(environment, "blas_kernels", lambda: {"numpy": "NEOVERSEN1"})
     assert environment.runs_pinned_blas() is True
+
+
+def test_only_numpy_and_scipy_blas_libraries_are_recorded(monkeypatch):
+    """Another package's bundled OpenBLAS (scs ships one; it is loaded once cvxpy was imported) is not
+    a build's kernel set: whether it is loaded depends on the process's history, not on the build."""
+    site = "/venv/lib/python3.11/site-packages"
+    loaded = [f"{site}/numpy.libs/libscipy_openblas64_-1.so", f"{site}/scipy.libs/libscipy_openblas-2.so",
+              f"{site}/scs.libs/libopenblas-r0-3.so"]  # fmt: skip
+    monkeypatch.setattr(environment, "_loaded_openblas", lambda: loaded)
+    monkeypatch.setattr(environment, "_corename", lambda path: "SkylakeX" if "scs" in path else "Haswell")
+    assert environment.blas_kernels() == {"numpy": "Haswell", "scipy": "Haswell"}
+    monkeypatch.setattr(environment, "_pinned_core", lambda: "Haswell")
+    assert environment.runs_pinned_blas() is True
