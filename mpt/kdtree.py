@@ -71,7 +71,7 @@ class RegionTreeSettings:
     """
 
     leaf_size: int = 8
-    progress: float = 0.9
+    progress: float = 0.8
     duplicate_weight: float = 0.5
     duplicate_min_regions: int = 256
     direction_cos: float = 0.99999

@@ -21,6 +21,7 @@ the tables built from it are reproducible.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -63,7 +64,10 @@ class QueryOrderSettings:
 
 
 def order_for_queries(
-    reduced: ReducedPartition, tree: RegionTree, settings: QueryOrderSettings | None = None
+    reduced: ReducedPartition,
+    tree: RegionTree,
+    settings: QueryOrderSettings | None = None,
+    canonical: Callable[[np.ndarray], np.ndarray] | None = None,
 ) -> tuple[ReducedPartition, RegionTree]:
     """Reorder the lists of ``tree`` and the rows of ``reduced``'s regions for fewer tests per query.
 
@@ -73,6 +77,9 @@ def order_for_queries(
         The partition ``tree`` was built on.
     tree : RegionTree
     settings : QueryOrderSettings, optional
+    canonical : callable, optional
+        Maps uniform samples ``(P, n)`` into the part of the box the tree serves (a fundamental
+        domain, :meth:`mpt.symmetry.FundamentalDomain.canonical`), as the runtime maps queries.
 
     Returns
     -------
@@ -91,8 +98,7 @@ def order_for_queries(
         raise ValueError("tree already has list masks (mpt.cell_rows.select_cell_rows): order its lists before selecting rows")
     if settings.samples == 0 or tree.list_regions.size == 0:
         return reduced, tree
-    rng = np.random.default_rng(settings.seed)
-    t = rng.uniform(-1.0, 1.0, size=(settings.samples, reduced.n_theta))
+    t = _samples(settings.samples, settings.seed, reduced.n_theta, canonical)
     leaf = tree.leaf_of(t)
     in_list = tree.node_hp[leaf] == LIST_LEAF
     rows = reduced.all_halfspaces()
@@ -226,11 +232,22 @@ def _tested_counts(tree: RegionTree, n_rows: np.ndarray) -> np.ndarray:
     return (M & (np.arange(width)[None, :] < counts[:, None])).sum(axis=1)
 
 
-def sampled_tests(reduced: ReducedPartition, tree: RegionTree, samples: int = 100_000, seed: int = 2) -> float:
+def _samples(samples: int, seed: int, n: int, canonical: Callable[[np.ndarray], np.ndarray] | None) -> np.ndarray:
+    t = np.random.default_rng(seed).uniform(-1.0, 1.0, size=(samples, n))
+    return t if canonical is None else canonical(t)
+
+
+def sampled_tests(
+    reduced: ReducedPartition,
+    tree: RegionTree,
+    samples: int = 100_000,
+    seed: int = 2,
+    canonical: Callable[[np.ndarray], np.ndarray] | None = None,
+) -> float:
     """Mean half-space tests of a query (tree splits plus list rows, as the runtime counts them) over
-    ``samples`` seeded uniform points of the unit box, honouring the tree's list masks."""
-    rng = np.random.default_rng(seed)
-    t = rng.uniform(-1.0, 1.0, size=(samples, reduced.n_theta))
+    ``samples`` seeded uniform points of the unit box (mapped by ``canonical``, as in
+    :func:`order_for_queries`), honouring the tree's list masks."""
+    t = _samples(samples, seed, reduced.n_theta, canonical)
     leaf = tree.leaf_of(t)
     depth = tree.node_depths()[leaf]
     points = np.flatnonzero(tree.node_hp[leaf] == LIST_LEAF)

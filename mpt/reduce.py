@@ -252,3 +252,49 @@ def reduce_partition(
         a.setflags(write=False)
     return ReducedPartition(**arrays, laws=tuple(laws), law_tolerance=max(law_tols, default=tol.law),
                             hyperplane_tolerance=tol.hyperplane, counts=counts)  # fmt: skip
+
+
+def subset_partition(reduced: ReducedPartition, regions: np.ndarray) -> ReducedPartition:
+    """The reduced partition of the regions ``regions`` only (in that order).
+
+    Hyperplanes and laws no kept region uses are dropped (the others keep their order), so a
+    table of a part of the box stores only what that part needs.
+
+    Parameters
+    ----------
+    reduced : ReducedPartition
+    regions : (K,) int array_like
+        Distinct region indices.
+
+    Returns
+    -------
+    ReducedPartition
+    """
+    regions = np.asarray(regions, dtype=np.int64).reshape(-1)
+    if regions.size and (regions.min() < 0 or regions.max() >= reduced.n_regions or np.unique(regions).size != regions.size):
+        raise ValueError(f"regions must be distinct region indices below {reduced.n_regions}")
+    rows, offsets = reduced.rows_of(regions)
+    refs = reduced.region_rows[rows].astype(np.int64)
+    used_hp, hp_index = np.unique(np.abs(refs) - 1, return_inverse=True)
+    new_refs = ((hp_index.reshape(-1) + 1) * np.sign(refs)).astype(np.int32)
+    region_law = reduced.region_law[regions]
+    laws, new_law = [], np.zeros_like(region_law)
+    for j, table in enumerate(reduced.laws):
+        used, index = np.unique(region_law[:, j], return_inverse=True)
+        laws.append(np.ascontiguousarray(table[used]))
+        new_law[:, j] = index.reshape(-1)
+    arrays = dict(
+        center=reduced.center, scale=reduced.scale,
+        hyperplanes=np.ascontiguousarray(reduced.hyperplanes[used_hp]), region_offsets=offsets.astype(np.int64),
+        region_rows=new_refs, region_law=new_law.astype(np.int32), centres=reduced.centres[regions].copy(),
+        radii=reduced.radii[regions].copy(),
+    )  # fmt: skip
+    for a in (*arrays.values(), *laws):
+        if a.flags.writeable:
+            a.setflags(write=False)
+    counts = dict(reduced.counts)
+    counts.update(regions=int(regions.size), laws=[int(l.shape[0]) for l in laws],
+                  joint_laws=int(np.unique(new_law, axis=0).shape[0]) if regions.size else 0,
+                  halfspaces=int(new_refs.size), hyperplanes=int(used_hp.size))  # fmt: skip
+    return ReducedPartition(**arrays, laws=tuple(laws), law_tolerance=reduced.law_tolerance,
+                            hyperplane_tolerance=reduced.hyperplane_tolerance, counts=counts)  # fmt: skip

@@ -56,6 +56,10 @@ class Tolerances:
         at most this (hyperplane deduplication).
     kkt : float
         Maximum KKT residual (scaled) accepted at a region's Chebyshev centre.
+    image : float
+        Largest entrywise relative difference between an mpQP and the image of another
+        under a signed permutation for the two to count as images of each other
+        (:mod:`mpt.symmetry`).
     """
 
     zero_row: float = 1e-11
@@ -70,6 +74,7 @@ class Tolerances:
     law: float = 1e-10
     hyperplane: float = 1e-10
     kkt: float = 1e-7
+    image: float = 1e-12
 
     def __post_init__(self) -> None:
         for field in dataclasses.fields(self):

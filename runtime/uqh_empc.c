@@ -59,8 +59,71 @@ static int uqh_empc_len_ok(int32_t len, int32_t a, int32_t b)
     return a >= 0 && (int64_t)a * (int64_t)b == (int64_t)len;
 }
 
-/* The O(1) checks of every call: dimensions, lengths, pointers, the ends of the offsets. */
+/* The box and normalisation every descriptor has (a mapped one: only these of its own). */
+static int uqh_empc_box_ok(const uqh_empc_controller *c)
+{
+    return c->center != NULL && c->inv_scale != NULL && c->n_theta >= 1 && c->n_theta <= UQH_EMPC_MAX_THETA &&
+           c->n_u >= 1 && c->n_u <= UQH_EMPC_MAX_OUTPUTS && c->len_center == c->n_theta &&
+           uqh_empc_finite(c->box_tol) && c->box_tol >= (uqh_empc_real)0;
+}
+
+/* The O(1) checks of the tree shared by both representations, and of the symmetry fields. */
+static int uqh_empc_tree_ok(const uqh_empc_controller *c, int32_t n_payload)
+{
+    const int32_t w = c->n_theta + 1;
+    if (c->tree_hp == NULL || c->node_hp == NULL || c->node_next == NULL || c->list_offsets == NULL ||
+        c->n_nodes < 1 || c->tree_depth < 0 || c->n_lists < 0 || c->n_lists == INT32_MAX || n_payload < 1 ||
+        n_payload == INT32_MAX || !uqh_empc_len_ok(c->len_tree_hp, c->n_tree_hp, w) || c->len_nodes != c->n_nodes ||
+        c->len_list_offsets != c->n_lists + 1 || c->list_offsets[0] != 0 ||
+        c->list_offsets[c->n_lists] != c->len_list_regions || c->len_list_regions < 0) {
+        return 0;
+    }
+    if (c->tree_axis != NULL && c->len_tree_axis != c->n_tree_hp) {
+        return 0; /* the axis marks: one per split row */
+    }
+    if (c->n_elements < 0 || c->n_elements > UQH_EMPC_MAX_ELEMENTS || (c->n_elements > 1 && c->elements == NULL) ||
+        c->n_keys < 0 || c->n_keys > c->n_theta || (c->n_elements > 1 && c->n_keys < 1)) {
+        return 0;
+    }
+    return 1;
+}
+
+/* The O(1) checks of an active-set descriptor beyond the tree. */
+static int uqh_empc_active_set_ok(const uqh_empc_controller *c)
+{
+    if (c->list_regions16 == NULL || c->list_row_masks == NULL || c->region_sets == NULL || c->set_offsets == NULL ||
+        c->set_rows == NULL || c->kkt_r == NULL || c->kkt_m == NULL || c->kkt_k == NULL || c->kkt_z == NULL ||
+        c->n_rows < 1 || c->n_rows > UQH_EMPC_MAX_ROWS || c->n_regions < 1 || c->n_regions > 65535 ||
+        c->len_region_offsets != c->n_regions + 1 || c->n_sets < c->n_regions || c->n_sets == INT32_MAX ||
+        c->region_sets[0] != 0 || c->region_sets[c->n_regions] != c->n_sets || c->set_offsets[0] != 0 ||
+        c->set_offsets[c->n_sets] != c->len_set_rows || c->len_set_rows < 0) {
+        return 0;
+    }
+    return uqh_empc_tree_ok(c, c->n_regions) && uqh_empc_finite(c->kkt_tol) && c->kkt_tol >= (uqh_empc_real)0;
+}
+
+static int uqh_empc_laws_ok(const uqh_empc_controller *c);
+
+/* The O(1) checks of every call: dimensions, lengths, pointers, the ends of the offsets; a mapped
+ * descriptor's own box and its representative's (a stored descriptor of the same dimensions). */
 static int uqh_empc_descriptor_ok(const uqh_empc_controller *c)
+{
+    const uqh_empc_controller *s;
+    if (c == NULL || !uqh_empc_box_ok(c)) {
+        return 0;
+    }
+    s = c->representative != NULL ? c->representative : c;
+    if (s != c && (s->representative != NULL || !uqh_empc_box_ok(s) || s->n_theta != c->n_theta || s->n_u != c->n_u)) {
+        return 0;
+    }
+    if (s->representation == UQH_EMPC_REP_ACTIVE_SET) {
+        return uqh_empc_active_set_ok(s);
+    }
+    return s->representation == UQH_EMPC_REP_LAWS && uqh_empc_laws_ok(s);
+}
+
+/* The O(1) checks of a laws descriptor. */
+static int uqh_empc_laws_ok(const uqh_empc_controller *c)
 {
     int32_t w, j;
     int64_t product = 1;
@@ -91,8 +154,8 @@ static int uqh_empc_descriptor_ok(const uqh_empc_controller *c)
          c->list_row_offsets[c->len_list_regions] != c->len_list_rows)) {
         return 0; /* resolved rows: offsets from 0 to their array's length */
     }
-    if (c->tree_axis != NULL && c->len_tree_axis != c->n_tree_hp) {
-        return 0; /* the axis marks: one per split row */
+    if (!uqh_empc_tree_ok(c, c->n_regions)) {
+        return 0;
     }
     if (c->law_offsets[0] != 0 || c->law_offsets[c->n_u] != c->n_laws) {
         return 0;
@@ -109,6 +172,9 @@ static int uqh_empc_descriptor_ok(const uqh_empc_controller *c)
             return 0;
         }
         product *= count;
+    }
+    if (product > INT64_MAX / UQH_EMPC_MAX_ELEMENTS) {
+        return 0; /* the law index times the stabiliser's order, plus the element, fits int64 */
     }
     /* also false for a NaN; a negative list_tol (shrunken regions: more pass 2) is harmless */
     return uqh_empc_finite(c->box_tol) && c->box_tol >= (uqh_empc_real)0 && uqh_empc_finite(c->list_tol);
@@ -508,7 +574,7 @@ static int32_t uqh_empc_pick(const uqh_empc_controller *c, int32_t g, const uqh_
     return best;
 }
 
-/* The contract's point location of the normalised point t: the region, or UQH_EMPC_BAD.
+/* The contract's tree walk of the normalised point t: the leaf node reached, or UQH_EMPC_BAD.
  *
  * One level per step, the decision a branch whose two sides load different nodes: a processor
  * that predicts it goes on to the next split's loads and product before the sum is known,
@@ -517,7 +583,7 @@ static int32_t uqh_empc_pick(const uqh_empc_controller *c, int32_t g, const uqh_
  * A split marked as an axis (tree_axis, a unit row e_i) is decided by t_i <= c: the value of
  * the row's sum 1 * t_i + 0 * t_j (t is finite here), known a few cycles after h instead of
  * after n products and their additions. A mark outside [0, n) is ignored (the full sum). */
-static int32_t uqh_empc_locate(const uqh_empc_controller *c, const uqh_empc_real *t)
+static int32_t uqh_empc_walk(const uqh_empc_controller *c, const uqh_empc_real *t)
 {
     const int32_t n = c->n_theta;
     const int32_t *node_hp = c->node_hp, *node_next = c->node_next, *axis = c->tree_axis;
@@ -542,19 +608,279 @@ static int32_t uqh_empc_locate(const uqh_empc_controller *c, const uqh_empc_real
             h = node_hp[next + 1];
         }
     }
-    next = node_next[k]; /* h is node_hp[k] */
+    return h < 0 ? k : UQH_EMPC_BAD; /* an internal node after tree_depth tests: corrupted */
+}
+
+/* The contract's point location (laws) of the normalised point t: the region, or UQH_EMPC_BAD. */
+static int32_t uqh_empc_locate(const uqh_empc_controller *c, const uqh_empc_real *t)
+{
+    const int32_t k = uqh_empc_walk(c, t);
+    int32_t h, next;
+    if (k < 0) {
+        return k;
+    }
+    h = c->node_hp[k];
+    next = c->node_next[k];
     if (h == UQH_EMPC_LEAF) {
         return (next >= 0 && next < c->n_regions) ? next : UQH_EMPC_BAD;
     }
     if (h == UQH_EMPC_LIST_LEAF) {
         return uqh_empc_pick(c, next, t);
     }
-    return UQH_EMPC_BAD; /* an internal node after tree_depth tests (corrupted), or an invalid code */
+    return UQH_EMPC_BAD; /* an invalid code */
 }
 
-/* Checks, normalisation and point location: the region (>= 0) or the negated status. */
-static int32_t uqh_empc_normalise_locate(const uqh_empc_controller *c, const uqh_empc_real *theta,
-                                         uqh_empc_real *t)
+/* ---- the active-set representation (mpt.table_contract.evaluate_active_set) ------------ */
+
+/* The rows of active set s (a valid index): *rows and their count, 0 for an invalid span or row. */
+static int uqh_empc_set(const uqh_empc_controller *c, int32_t s, const uint8_t **rows, int32_t *k)
+{
+    int32_t lo, hi, i;
+    if (s < 0 || s >= c->n_sets || !uqh_empc_span(c->set_offsets, s, c->len_set_rows, &lo, &hi) ||
+        hi - lo > UQH_EMPC_MAX_ACTIVE) {
+        return 0;
+    }
+    for (i = lo; i < hi; ++i) {
+        if (c->set_rows[i] >= (uint32_t)c->n_rows || (i > lo && c->set_rows[i] <= c->set_rows[i - 1])) {
+            return 0;
+        }
+    }
+    *rows = c->set_rows + lo;
+    *k = hi - lo;
+    return 1;
+}
+
+/* r_i = R_i . [t; 1] of row i. */
+static uqh_empc_real uqh_empc_residual(const uqh_empc_controller *c, int32_t i, const uqh_empc_real *t)
+{
+    const uqh_empc_store *a = c->kkt_r + (size_t)i * (size_t)(c->n_theta + 1);
+    return uqh_empc_dot(a, t, c->n_theta) + (uqh_empc_real)a[c->n_theta];
+}
+
+/* lambda with M_AA lambda = -r_A by LDL' (no square root), in the contract's order of operations:
+ * 1, or 0 for a pivot that is not positive (dependent rows: the candidate fails). */
+static int uqh_empc_kkt_solve(const uqh_empc_controller *c, const uint8_t *rows, int32_t k, const uqh_empc_real *r,
+                              uqh_empc_real *lam)
+{
+    uqh_empc_real L[UQH_EMPC_MAX_ACTIVE][UQH_EMPC_MAX_ACTIVE], d[UQH_EMPC_MAX_ACTIVE], v[UQH_EMPC_MAX_ACTIVE];
+    uqh_empc_real y[UQH_EMPC_MAX_ACTIVE];
+    const size_t m = (size_t)c->n_rows;
+    int32_t i, j, q;
+    for (j = 0; j < k; ++j) {
+        uqh_empc_real dj = (uqh_empc_real)c->kkt_m[(size_t)rows[j] * m + rows[j]];
+        for (q = 0; q < j; ++q) {
+            v[q] = L[j][q] * d[q];
+        }
+        for (q = 0; q < j; ++q) {
+            dj -= L[j][q] * v[q];
+        }
+        if (!(dj > (uqh_empc_real)0)) {
+            return 0;
+        }
+        d[j] = dj;
+        for (i = j + 1; i < k; ++i) {
+            uqh_empc_real x = (uqh_empc_real)c->kkt_m[(size_t)rows[i] * m + rows[j]];
+            for (q = 0; q < j; ++q) {
+                x -= L[i][q] * v[q];
+            }
+            L[i][j] = x / dj;
+        }
+    }
+    for (i = 0; i < k; ++i) { /* L y = -r_A */
+        uqh_empc_real x = -r[rows[i]];
+        for (q = 0; q < i; ++q) {
+            x -= L[i][q] * y[q];
+        }
+        y[i] = x;
+    }
+    for (i = k - 1; i >= 0; --i) { /* D L' lambda = y */
+        uqh_empc_real x = y[i] / d[i];
+        for (q = i + 1; q < k; ++q) {
+            x -= L[q][i] * lam[q];
+        }
+        lam[i] = x;
+    }
+    return 1;
+}
+
+/* Whether the multipliers and the slacks of the rows of mask (other than the set's) are all at
+ * least -kkt_tol: the KKT conditions of the QP restricted to the list's rows. */
+static int uqh_empc_certified(const uqh_empc_controller *c, const uint8_t *rows, int32_t k, const uqh_empc_real *lam,
+                              const uqh_empc_real *r, uint64_t mask)
+{
+    const uqh_empc_real tol = -c->kkt_tol;
+    const size_t m = (size_t)c->n_rows;
+    int32_t j, i;
+    for (j = 0; j < k; ++j) {
+        if (!(lam[j] >= tol)) {
+            return 0;
+        }
+        mask &= ~((uint64_t)1 << rows[j]);
+    }
+    for (i = 0; mask != 0 && i < c->n_rows; ++i, mask >>= 1) {
+        if (mask & 1u) {
+            uqh_empc_real x = r[i];
+            const uqh_empc_store *row = c->kkt_m + (size_t)i * m;
+            for (j = 0; j < k; ++j) {
+                x += (uqh_empc_real)row[rows[j]] * lam[j];
+            }
+            if (!(x >= tol)) {
+                return 0;
+            }
+        }
+    }
+    return 1;
+}
+
+/* du0 = Z [t; 1] - K_(:,A) lambda. */
+static void uqh_empc_kkt_move(const uqh_empc_controller *c, const uint8_t *rows, int32_t k, const uqh_empc_real *lam,
+                              const uqh_empc_real *t, uqh_empc_real *out)
+{
+    int32_t j, q;
+    for (j = 0; j < c->n_u; ++j) {
+        const uqh_empc_store *z = c->kkt_z + (size_t)j * (size_t)(c->n_theta + 1);
+        const uqh_empc_store *kr = c->kkt_k + (size_t)j * (size_t)c->n_rows;
+        uqh_empc_real x = uqh_empc_dot(z, t, c->n_theta) + (uqh_empc_real)z[c->n_theta];
+        for (q = 0; q < k; ++q) {
+            x -= (uqh_empc_real)kr[rows[q]] * lam[q];
+        }
+        out[j] = x;
+    }
+}
+
+/* The active-set evaluation at the normalised point t: the set (>= 0) and its move in out, or
+ * -UQH_EMPC_STATUS_UNCERTIFIED, or UQH_EMPC_BAD. */
+static int32_t uqh_empc_kkt(const uqh_empc_controller *c, const uqh_empc_real *t, uqh_empc_real *out)
+{
+    uqh_empc_real r[UQH_EMPC_MAX_ROWS], lam[UQH_EMPC_MAX_ACTIVE];
+    const uint8_t *rows;
+    int32_t k, h, next, lo, hi, e, i, g;
+    uint64_t mask;
+    const int32_t leaf = uqh_empc_walk(c, t);
+    if (leaf < 0) {
+        return leaf;
+    }
+    h = c->node_hp[leaf];
+    next = c->node_next[leaf];
+    if (h == UQH_EMPC_LEAF) { /* resolved: the region's first set's law is the cell's first-move law */
+        if (next < 0 || next >= c->n_regions || !uqh_empc_set(c, c->region_sets[next], &rows, &k)) {
+            return UQH_EMPC_BAD;
+        }
+        for (i = 0; i < k; ++i) {
+            r[rows[i]] = uqh_empc_residual(c, rows[i], t);
+        }
+        if (!uqh_empc_kkt_solve(c, rows, k, r, lam)) {
+            return -UQH_EMPC_STATUS_UNCERTIFIED;
+        }
+        uqh_empc_kkt_move(c, rows, k, lam, t, out);
+        return c->region_sets[next];
+    }
+    g = next;
+    if (h != UQH_EMPC_LIST_LEAF || g < 0 || g >= c->n_lists ||
+        !uqh_empc_span(c->list_offsets, g, c->len_list_regions, &lo, &hi) || hi == lo) {
+        return UQH_EMPC_BAD;
+    }
+    mask = c->list_row_masks[g];
+    if (c->n_rows < 64 && (mask >> c->n_rows) != 0) {
+        return UQH_EMPC_BAD;
+    }
+    for (i = 0; i < c->n_rows; ++i) {
+        if ((mask >> i) & 1u) {
+            r[i] = uqh_empc_residual(c, i, t);
+        }
+    }
+    for (e = lo; e < hi; ++e) {
+        const int32_t region = c->list_regions16[e];
+        int32_t s, s_end;
+        if (region >= c->n_regions || !uqh_empc_span(c->region_sets, region, c->n_sets, &s, &s_end)) {
+            return UQH_EMPC_BAD;
+        }
+        for (; s < s_end; ++s) {
+            if (!uqh_empc_set(c, s, &rows, &k)) {
+                return UQH_EMPC_BAD;
+            }
+            for (i = 0; i < k; ++i) {
+                if (!((mask >> rows[i]) & 1u)) {
+                    return UQH_EMPC_BAD; /* a set's rows are among its list's */
+                }
+            }
+            if (uqh_empc_kkt_solve(c, rows, k, r, lam) && uqh_empc_certified(c, rows, k, lam, r, mask)) {
+                uqh_empc_kkt_move(c, rows, k, lam, t, out);
+                return s;
+            }
+        }
+    }
+    return -UQH_EMPC_STATUS_UNCERTIFIED;
+}
+
+/* ---- symmetry ------------------------------------------------------------------------ */
+
+/* The element of s's stabiliser that maps t into its fundamental domain (the lexicographically
+ * largest image over the key coordinates, the first of ties) and the image in out; -1 for an
+ * invalid element or key. */
+static int32_t uqh_empc_canonical(const uqh_empc_controller *s, const uqh_empc_real *t, uqh_empc_real *out)
+{
+    const int32_t n = s->n_theta;
+    uqh_empc_real keys[UQH_EMPC_MAX_THETA];
+    int32_t best = 0, e, j, i;
+    for (j = 0; j < s->n_keys; ++j) {
+        if ((uint32_t)s->keys[j] >= (uint32_t)n) {
+            return -1;
+        }
+        keys[j] = t[s->keys[j]];
+    }
+    for (e = 1; e < s->n_elements; ++e) {
+        const uqh_empc_element *g = s->elements + e;
+        for (j = 0; j < s->n_keys; ++j) {
+            const int32_t k = s->keys[j];
+            uqh_empc_real v;
+            if ((uint32_t)g->perm[k] >= (uint32_t)n) {
+                return -1;
+            }
+            v = (uqh_empc_real)g->sign[k] * t[g->perm[k]];
+            if (v != keys[j]) {
+                if (v > keys[j]) {
+                    int32_t q;
+                    best = e;
+                    for (q = 0; q < s->n_keys; ++q) {
+                        keys[q] = (uqh_empc_real)g->sign[s->keys[q]] * t[g->perm[s->keys[q]]];
+                    }
+                }
+                break;
+            }
+        }
+    }
+    if (best == 0) {
+        for (i = 0; i < n; ++i) {
+            out[i] = t[i];
+        }
+        return 0;
+    }
+    for (i = 0; i < n; ++i) {
+        const uqh_empc_element *g = s->elements + best;
+        if ((uint32_t)g->perm[i] >= (uint32_t)n) {
+            return -1;
+        }
+        out[i] = (uqh_empc_real)g->sign[i] * t[g->perm[i]];
+    }
+    return best;
+}
+
+/* u = g^-1 x for the first-move map of g: u[u_perm[j]] = u_sign[j] * x[j]; 0 for an invalid map. */
+static int uqh_empc_u_inverse(const uqh_empc_element *g, int32_t n_u, const uqh_empc_real *x, uqh_empc_real *u)
+{
+    int32_t j;
+    for (j = 0; j < n_u; ++j) {
+        if ((uint32_t)g->u_perm[j] >= (uint32_t)n_u) {
+            return 0;
+        }
+        u[g->u_perm[j]] = (uqh_empc_real)g->u_sign[j] * x[j];
+    }
+    return 1;
+}
+
+/* Checks and normalisation: 0, or the negated status. */
+static int32_t uqh_empc_normalise(const uqh_empc_controller *c, const uqh_empc_real *theta, uqh_empc_real *t)
 {
     uqh_empc_real limit;
     int32_t n, i;
@@ -592,46 +918,127 @@ static int32_t uqh_empc_normalise_locate(const uqh_empc_controller *c, const uqh
             return uqh_empc_all_finite(theta, n) ? -UQH_EMPC_STATUS_OUTSIDE_BOX : -UQH_EMPC_STATUS_NON_FINITE;
         }
     }
-    return uqh_empc_locate(c, t);
+    return 0;
+}
+
+/* The stored descriptor that evaluates c and the point in its fundamental domain: t mapped to the
+ * representative (t_rep[perm[i]] = sign[i] t[i]) and into its domain; *element the element used.
+ * 0, or UQH_EMPC_BAD for an invalid map. */
+static int32_t uqh_empc_into_stored(const uqh_empc_controller *c, const uqh_empc_real *t, uqh_empc_real *t_stored,
+                                    const uqh_empc_controller **stored, int32_t *element)
+{
+    uqh_empc_real mapped[UQH_EMPC_MAX_THETA] = {0};
+    const uqh_empc_real *x = t;
+    int32_t i;
+    *stored = c;
+    if (c->representative != NULL) {
+        for (i = 0; i < c->n_theta; ++i) {
+            if ((uint32_t)c->image.perm[i] >= (uint32_t)c->n_theta) {
+                return UQH_EMPC_BAD;
+            }
+            mapped[c->image.perm[i]] = (uqh_empc_real)c->image.sign[i] * t[i];
+        }
+        x = mapped;
+        *stored = c->representative;
+    }
+    if ((*stored)->n_elements > 1) {
+        *element = uqh_empc_canonical(*stored, x, t_stored);
+        return *element < 0 ? UQH_EMPC_BAD : 0;
+    }
+    for (i = 0; i < c->n_theta; ++i) {
+        t_stored[i] = x[i];
+    }
+    *element = 0;
+    return 0;
+}
+
+/* The normalised point of theta in the stored descriptor's fundamental domain: 0 or the negated status. */
+static int32_t uqh_empc_prepare(const uqh_empc_controller *c, const uqh_empc_real *theta, uqh_empc_real *t_stored,
+                                const uqh_empc_controller **stored, int32_t *element)
+{
+    uqh_empc_real t[UQH_EMPC_MAX_THETA];
+    const int32_t r = uqh_empc_normalise(c, theta, t);
+    return r < 0 ? r : uqh_empc_into_stored(c, t, t_stored, stored, element);
 }
 
 int uqh_empc_region(const uqh_empc_controller *c, const uqh_empc_real *theta)
 {
-    uqh_empc_real t[UQH_EMPC_MAX_THETA];
-    return (int)uqh_empc_normalise_locate(c, theta, t);
+    uqh_empc_real t[UQH_EMPC_MAX_THETA], out[UQH_EMPC_MAX_OUTPUTS];
+    const uqh_empc_controller *s;
+    int32_t element;
+    const int32_t r = uqh_empc_prepare(c, theta, t, &s, &element);
+    if (r < 0) {
+        return (int)r;
+    }
+    return (int)(s->representation == UQH_EMPC_REP_LAWS ? uqh_empc_locate(s, t) : uqh_empc_kkt(s, t, out));
 }
 
 int uqh_empc_evaluate(const uqh_empc_controller *c, const uqh_empc_real *theta, uqh_empc_real *du0,
                       int32_t *law_per_output, int64_t *law_index)
 {
     uqh_empc_real t[UQH_EMPC_MAX_THETA];
-    uqh_empc_real out[UQH_EMPC_MAX_OUTPUTS];
+    uqh_empc_real out[UQH_EMPC_MAX_OUTPUTS], rep[UQH_EMPC_MAX_OUTPUTS];
     int32_t laws[UQH_EMPC_MAX_OUTPUTS];
-    int32_t r, j;
+    const uqh_empc_controller *s;
+    int32_t r, j, element;
     int64_t index = 0, radix = 1;
 
     if (du0 == NULL) {
         return UQH_EMPC_BAD;
     }
-    r = uqh_empc_normalise_locate(c, theta, t);
+    r = uqh_empc_prepare(c, theta, t, &s, &element);
     if (r < 0) {
         return (int)r;
     }
-    for (j = 0; j < c->n_u; ++j) {
-        const int32_t count = c->law_offsets[j + 1] - c->law_offsets[j];
-        const int32_t law = c->region_law[(size_t)r * (size_t)c->n_u + (size_t)j];
-        const uqh_empc_store *row;
-        if (law < 0 || law >= count) {
+    if (s->representation == UQH_EMPC_REP_LAWS) {
+        r = uqh_empc_locate(s, t);
+        if (r < 0) {
+            return (int)r;
+        }
+        for (j = 0; j < s->n_u; ++j) {
+            const int32_t count = s->law_offsets[j + 1] - s->law_offsets[j];
+            const int32_t law = s->region_law[(size_t)r * (size_t)s->n_u + (size_t)j];
+            const uqh_empc_store *row;
+            if (law < 0 || law >= count) {
+                return UQH_EMPC_BAD;
+            }
+            row = s->laws + (size_t)(s->law_offsets[j] + law) * (size_t)(s->n_theta + 1);
+            out[j] = uqh_empc_dot(row, t, s->n_theta) + (uqh_empc_real)row[s->n_theta];
+            laws[j] = law;
+            /* mixed radix: index += law * prod_{i<j} count_i. index < radix before and after, and
+             * radix * count is at most the product of the counts, which fits int64 (checked by
+             * uqh_empc_descriptor_ok): no overflow */
+            index += (int64_t)law * radix;
+            radix *= count;
+        }
+    } else {
+        r = uqh_empc_kkt(s, t, out);
+        if (r < 0) {
+            return (int)r;
+        }
+        for (j = 0; j < s->n_u; ++j) {
+            laws[j] = r;
+        }
+        index = r;
+    }
+    if (element > 0) { /* the move at the point before it was mapped into the domain */
+        if (!uqh_empc_u_inverse(s->elements + element, s->n_u, out, rep)) {
             return UQH_EMPC_BAD;
         }
-        row = c->laws + (size_t)(c->law_offsets[j] + law) * (size_t)(c->n_theta + 1);
-        out[j] = uqh_empc_dot(row, t, c->n_theta) + (uqh_empc_real)row[c->n_theta];
-        laws[j] = law;
-        /* mixed radix: index += law * prod_{i<j} count_i. index < radix before and after, and
-         * radix * count is at most the product of the counts, which fits int64 (checked by
-         * uqh_empc_descriptor_ok): no overflow */
-        index += (int64_t)law * radix;
-        radix *= count;
+        for (j = 0; j < s->n_u; ++j) {
+            out[j] = rep[j];
+        }
+    }
+    if (c->representative != NULL) { /* du0_mode = image(du0_rep) */
+        for (j = 0; j < c->n_u; ++j) {
+            if ((uint32_t)c->image.u_perm[j] >= (uint32_t)c->n_u) {
+                return UQH_EMPC_BAD;
+            }
+            rep[j] = (uqh_empc_real)c->image.u_sign[j] * out[c->image.u_perm[j]];
+        }
+        for (j = 0; j < c->n_u; ++j) {
+            out[j] = rep[j];
+        }
     }
     for (j = 0; j < c->n_u; ++j) {
         du0[j] = out[j];
@@ -640,7 +1047,7 @@ int uqh_empc_evaluate(const uqh_empc_controller *c, const uqh_empc_real *theta, 
         }
     }
     if (law_index != NULL) {
-        *law_index = index;
+        *law_index = s->n_elements > 1 ? index * s->n_elements + element : index;
     }
     return UQH_EMPC_STATUS_OK;
 }
@@ -696,18 +1103,117 @@ static int uqh_empc_unit_row(const uqh_empc_store *a, int32_t n, int32_t i)
     return 1;
 }
 
+/* Whether perm (n entries) is a permutation of 0..n-1 and sign holds only -1 and +1. */
+static int uqh_empc_signed_permutation_ok(const int8_t *perm, const int8_t *sign, int32_t n)
+{
+    int32_t seen[UQH_EMPC_MAX_THETA] = {0};
+    int32_t i;
+    for (i = 0; i < n; ++i) {
+        if ((uint32_t)perm[i] >= (uint32_t)n || seen[perm[i]]++ || (sign[i] != 1 && sign[i] != -1)) {
+            return 0;
+        }
+    }
+    return 1;
+}
+
+static int uqh_empc_element_ok(const uqh_empc_element *g, int32_t n, int32_t n_u)
+{
+    return uqh_empc_signed_permutation_ok(g->perm, g->sign, n) && uqh_empc_signed_permutation_ok(g->u_perm, g->u_sign, n_u);
+}
+
+/* The symmetry fields of a stored descriptor: valid elements, the identity first, distinct keys. */
+static int uqh_empc_check_domain(const uqh_empc_controller *c)
+{
+    int32_t e, i, j;
+    for (e = 0; e < c->n_elements; ++e) {
+        if (!uqh_empc_element_ok(c->elements + e, c->n_theta, c->n_u)) {
+            return 0;
+        }
+    }
+    if (c->n_elements > 1) {
+        for (i = 0; i < c->n_theta; ++i) {
+            if (c->elements[0].perm[i] != i || c->elements[0].sign[i] != 1) {
+                return 0;
+            }
+        }
+        for (j = 0; j < c->n_u; ++j) {
+            if (c->elements[0].u_perm[j] != j || c->elements[0].u_sign[j] != 1) {
+                return 0;
+            }
+        }
+    }
+    for (i = 0; i < c->n_keys; ++i) {
+        if ((uint32_t)c->keys[i] >= (uint32_t)c->n_theta) {
+            return 0;
+        }
+        for (j = 0; j < i; ++j) {
+            if (c->keys[j] == c->keys[i]) {
+                return 0;
+            }
+        }
+    }
+    return 1;
+}
+
+/* The active-set arrays: every set valid, every list's sets within its row mask. */
+static int uqh_empc_check_active_set(const uqh_empc_controller *c)
+{
+    int32_t s, g, e, k, i, lo, hi, r;
+    const uint8_t *rows;
+    for (s = 0; s < c->n_sets; ++s) {
+        if (!uqh_empc_set(c, s, &rows, &k)) {
+            return 0;
+        }
+    }
+    for (r = 0; r < c->n_regions; ++r) {
+        if (!uqh_empc_span(c->region_sets, r, c->n_sets, &lo, &hi) || hi == lo) {
+            return 0; /* every region has a set */
+        }
+    }
+    for (g = 0; g < c->n_lists; ++g) {
+        const uint64_t mask = c->list_row_masks[g];
+        if (!uqh_empc_span(c->list_offsets, g, c->len_list_regions, &lo, &hi) || hi == lo ||
+            (c->n_rows < 64 && (mask >> c->n_rows) != 0)) {
+            return 0;
+        }
+        for (e = lo; e < hi; ++e) {
+            const int32_t region = c->list_regions16[e];
+            if (region >= c->n_regions) {
+                return 0;
+            }
+            for (s = c->region_sets[region]; s < c->region_sets[region + 1]; ++s) {
+                (void)uqh_empc_set(c, s, &rows, &k); /* checked above */
+                for (i = 0; i < k; ++i) {
+                    if (!((mask >> rows[i]) & 1u)) {
+                        return 0;
+                    }
+                }
+            }
+        }
+    }
+    return 1;
+}
+
 int uqh_empc_check(const uqh_empc_controller *c)
 {
-    int32_t k, g, r, j, lo, hi, e;
+    int32_t k, g, r, j, lo, hi, e, n_payload;
     uqh_empc_real worst;
     uqh_empc_rows it;
     if (!uqh_empc_descriptor_ok(c)) {
         return UQH_EMPC_STATUS_BAD_TABLE;
     }
+    if (c->representative != NULL) {
+        return uqh_empc_element_ok(&c->image, c->n_theta, c->n_u) ? uqh_empc_check(c->representative)
+                                                                  : UQH_EMPC_STATUS_BAD_TABLE;
+    }
+    if (!uqh_empc_check_domain(c)) {
+        return UQH_EMPC_STATUS_BAD_TABLE;
+    }
+    n_payload = c->n_regions;
     for (k = 0; k < c->n_nodes; ++k) {
         const int32_t h = c->node_hp[k], next = c->node_next[k];
         const int ok = h >= 0 ? (h < c->n_tree_hp && next > k && next < c->n_nodes - 1)
-                              : h == UQH_EMPC_LEAF ? (next >= 0 && next < c->n_regions)
+                              : h == UQH_EMPC_LEAF ? (next >= 0 && next < n_payload)
                                                    : (h == UQH_EMPC_LIST_LEAF && next >= 0 && next < c->n_lists);
         if (!ok) {
             return UQH_EMPC_STATUS_BAD_TABLE;
@@ -722,6 +1228,9 @@ int uqh_empc_check(const uqh_empc_controller *c)
         if (i != -1 && !uqh_empc_unit_row(a, c->n_theta, i)) {
             return UQH_EMPC_STATUS_BAD_TABLE;
         }
+    }
+    if (c->representation == UQH_EMPC_REP_ACTIVE_SET) {
+        return uqh_empc_check_active_set(c) ? UQH_EMPC_STATUS_OK : UQH_EMPC_STATUS_BAD_TABLE;
     }
     for (g = 0; g < c->n_lists; ++g) {
         if (!uqh_empc_span(c->list_offsets, g, c->len_list_regions, &lo, &hi) || hi == lo) {
@@ -770,6 +1279,12 @@ int uqh_empc_worst_case_tests(const uqh_empc_controller *c)
     int32_t g, e, most = 0;
     if (uqh_empc_check(c) != UQH_EMPC_STATUS_OK) {
         return -1;
+    }
+    if (c->representative != NULL) {
+        c = c->representative;
+    }
+    if (c->representation != UQH_EMPC_REP_LAWS) {
+        return -1; /* half-plane tests: a count of the laws representation */
     }
     for (g = 0; g < c->n_lists; ++g) {
         int32_t rows = 0;

@@ -52,7 +52,15 @@
 extern "C" {
 #endif
 
-/* 5.4: the four-lane sums (UQH_EMPC_SUM_LANES=4) and the normalisation in AVX registers where the
+/* 6.0: the active-set representation and symmetry (table-format schema 4). A descriptor's
+ * representation is UQH_EMPC_REP_LAWS (5.4's fields) or UQH_EMPC_REP_ACTIVE_SET (the tree and
+ * its lists name active sets, list_sets; one KKT solve per candidate, certified by the signs of
+ * its multipliers and slacks; none certified: UQH_EMPC_STATUS_UNCERTIFIED, no move). A stored
+ * descriptor may hold a fundamental domain of its stabiliser (elements, keys): the evaluation maps
+ * t into it first and the move back. A mapped descriptor (representative != NULL) holds only its
+ * box and normalisation and evaluates its representative's tables through its image map. The law
+ * index is the stored table's index times the stabiliser's order plus the element used.
+ * 5.4: the four-lane sums (UQH_EMPC_SUM_LANES=4) and the normalisation in AVX registers where the
  * compiler targets AVX and the compute is double: the same operations in the same order, the same
  * results bit for bit as the scalar lanes; the descriptor and the default build unchanged.
  * 5.3: axis splits: the descriptor gains len_tree_axis and tree_axis, the axis of every split
@@ -81,10 +89,10 @@ extern "C" {
  * selects (the descriptor gains list_masks after list_regions).
  * 3.0: uqh_empc_evaluate returns the status and writes the (int64) law index to an
  * out-parameter (2.x returned the law index as an int, limited to 2^31 - 1). */
-#define UQH_EMPC_VERSION_MAJOR 5
-#define UQH_EMPC_VERSION_MINOR 4
+#define UQH_EMPC_VERSION_MAJOR 6
+#define UQH_EMPC_VERSION_MINOR 0
 /** Table-format schema the evaluator implements (docs/table-format.md). */
-#define UQH_EMPC_SCHEMA 3
+#define UQH_EMPC_SCHEMA 4
 
 /* Status codes: the values of uqh_empc.runtime.Status (a test parses these lines).
  * uqh_empc_evaluate returns UQH_EMPC_STATUS_OK (0) or the negated status. */
@@ -93,6 +101,7 @@ extern "C" {
 #define UQH_EMPC_STATUS_OUTSIDE_BOX 2 /* theta outside the box: nothing evaluated */
 #define UQH_EMPC_STATUS_NON_FINITE 3  /* a NaN or infinite input: nothing evaluated */
 #define UQH_EMPC_STATUS_BAD_TABLE 4   /* an invalid descriptor or argument: nothing evaluated */
+#define UQH_EMPC_STATUS_UNCERTIFIED 5 /* active-set: no candidate certified (proved impossible in the box) */
 
 #ifndef UQH_EMPC_MAX_THETA
 #define UQH_EMPC_MAX_THETA 16
@@ -103,6 +112,20 @@ extern "C" {
 #ifndef UQH_EMPC_MAX_RATE_CELLS
 #define UQH_EMPC_MAX_RATE_CELLS 8
 #endif
+/* The limits of the table contract (mpt.table_contract; a test checks these lines). */
+#ifndef UQH_EMPC_MAX_ELEMENTS
+#define UQH_EMPC_MAX_ELEMENTS 16 /* stabiliser elements of a stored table */
+#endif
+#ifndef UQH_EMPC_MAX_ROWS
+#define UQH_EMPC_MAX_ROWS 64 /* constraint rows of an active-set table */
+#endif
+#ifndef UQH_EMPC_MAX_ACTIVE
+#define UQH_EMPC_MAX_ACTIVE 16 /* rows of one active set */
+#endif
+
+/* representation codes (mpt.table_contract.REPRESENTATIONS, in order) */
+#define UQH_EMPC_REP_LAWS 0
+#define UQH_EMPC_REP_ACTIVE_SET 1
 
 /** Compute precision. */
 #ifdef UQH_EMPC_USE_FLOAT
@@ -123,6 +146,17 @@ typedef double uqh_empc_store;
 /* node_hp codes of the leaves (docs/table-format.md) */
 #define UQH_EMPC_LEAF (-1)      /* node_next is the region */
 #define UQH_EMPC_LIST_LEAF (-2) /* node_next is the list */
+
+/**
+ * A signed permutation of the parameters and of the first move: (g t)_i = sign[i] * t[perm[i]],
+ * (g u)_j = u_sign[j] * u[u_perm[j]] (exact: a copy and a sign).
+ */
+typedef struct uqh_empc_element {
+    int8_t perm[UQH_EMPC_MAX_THETA];
+    int8_t sign[UQH_EMPC_MAX_THETA];
+    int8_t u_perm[UQH_EMPC_MAX_OUTPUTS];
+    int8_t u_sign[UQH_EMPC_MAX_OUTPUTS];
+} uqh_empc_element;
 
 /**
  * One controller (one loop, one PWA mode): one binary search tree resolving a critical
@@ -186,6 +220,35 @@ typedef struct uqh_empc_controller {
     const int32_t *region_rows;         /* [len_region_rows] +(h+1): a_h . t <= b_h; -(h+1): the reverse */
     const int32_t *region_law;          /* [n_regions][n_u] law of each output (local to the output) */
     int32_t law_offsets[UQH_EMPC_MAX_OUTPUTS + 1]; /* output j: laws rows [o_j, o_j+1) */
+    /* 6.0: the representation. UQH_EMPC_REP_LAWS uses the fields above; UQH_EMPC_REP_ACTIVE_SET
+     * the tree (tree_hp, node_hp, node_next, list_offsets, tree_axis; a leaf's node_next names a
+     * region), n_regions, len_region_offsets (n_regions + 1) and the fields below (laws,
+     * hyperplanes, list_regions and the other region_* arrays unused). */
+    int32_t representation;            /* UQH_EMPC_REP_LAWS or UQH_EMPC_REP_ACTIVE_SET */
+    int32_t n_rows;                    /* active-set: constraint rows m, 1..UQH_EMPC_MAX_ROWS */
+    int32_t n_sets;                    /* active-set: candidate active sets, n_regions..INT32_MAX - 1 */
+    int32_t len_set_rows;              /* set_rows: set_offsets[n_sets] */
+    uqh_empc_real kkt_tol;             /* the certificate's slack on multipliers and slacks (>= 0) */
+    const int32_t *region_sets;        /* [n_regions + 1] region r's sets: [region_sets[r], region_sets[r+1]) */
+    const int32_t *set_offsets;        /* [n_sets + 1] set s: set_rows[set_offsets[s] .. [s+1]) */
+    const uint8_t *set_rows;           /* [len_set_rows] each set's rows, increasing, < n_rows */
+    const uint16_t *list_regions16;    /* [len_list_regions] the lists' regions (at most 65535), in check order */
+    const uint64_t *list_row_masks;    /* [n_lists] rows a list's certificate checks (bit i: row i) */
+    const uqh_empc_store *kkt_r;       /* [n_rows][n_theta + 1] residuals r = R [t; 1] (scaled) */
+    const uqh_empc_store *kkt_m;       /* [n_rows][n_rows] the unit-diagonal dual Gram matrix */
+    const uqh_empc_store *kkt_k;       /* [n_u][n_rows] du0 = Z [t; 1] - K_(:,A) lambda */
+    const uqh_empc_store *kkt_z;       /* [n_u][n_theta + 1] */
+    /* 6.0: symmetry. A stored table of a fundamental domain: n_elements (1..UQH_EMPC_MAX_ELEMENTS,
+     * the identity first; 0 or 1: the whole box) and the key coordinates compared lexicographically
+     * (mpt.table_contract.canonical_element). A mapped controller: representative != NULL (a stored
+     * descriptor), theta_mode = image(theta_rep), du0_mode = image(du0_rep); only n_theta, n_u,
+     * len_center, box_tol, center, inv_scale, theta_lo and theta_hi of its own are used. */
+    int32_t n_elements;
+    int32_t n_keys;                    /* 0..n_theta */
+    int8_t keys[UQH_EMPC_MAX_THETA];
+    const uqh_empc_element *elements;  /* [n_elements] */
+    const struct uqh_empc_controller *representative;
+    uqh_empc_element image;
 } uqh_empc_controller;
 
 /**
@@ -201,15 +264,20 @@ typedef struct uqh_empc_controller {
  *                        for two parameters exactly when every output uses the same law.
  *                        int64_t: the product may exceed 2^31 (2927 x 2925 x 3756 laws in
  *                        the seed set). May be NULL; written only on success
+ * Active-set descriptors: law_per_output gets the active set for every output and law_index the
+ * active set (times the stabiliser's order plus the element, as for laws).
  * @return UQH_EMPC_STATUS_OK (0) or the negated status: -UQH_EMPC_STATUS_NON_FINITE,
- *         -UQH_EMPC_STATUS_OUTSIDE_BOX, -UQH_EMPC_STATUS_BAD_TABLE.
+ *         -UQH_EMPC_STATUS_OUTSIDE_BOX, -UQH_EMPC_STATUS_BAD_TABLE, -UQH_EMPC_STATUS_UNCERTIFIED
+ *         (active-set: no candidate certified).
  */
 int uqh_empc_evaluate(const uqh_empc_controller *c, const uqh_empc_real *theta, uqh_empc_real *du0,
                       int32_t *law_per_output, int64_t *law_index);
 
 /**
- * The critical region of theta (the point location of uqh_empc_evaluate without the laws).
- * @return the region (0..n_regions-1) or the negated status of uqh_empc_evaluate.
+ * The critical region of theta (the point location of uqh_empc_evaluate without the laws), in the
+ * stored table that evaluates c (its representative's for a mapped descriptor); active-set: the
+ * certified active set.
+ * @return the region (0..n_regions-1) or set, or the negated status of uqh_empc_evaluate.
  */
 int uqh_empc_region(const uqh_empc_controller *c, const uqh_empc_real *theta);
 
@@ -243,7 +311,8 @@ int uqh_empc_clip(const uqh_empc_controller *c, const uqh_empc_real *theta, uqh_
 int uqh_empc_check(const uqh_empc_controller *c);
 
 /**
- * A strict bound of the half-plane tests of one evaluation, computed from the descriptor:
+ * A strict bound of the half-plane tests of one evaluation of a laws table (a mapped descriptor:
+ * its representative's; -1 for an active-set table), computed from the descriptor:
  * tree_depth plus twice the largest total row count of a list's regions (pass 1 tests at most
  * every row of the list; pass 2, taken only in a numerical gap between regions, tests them all
  * again). The exported UQH_EMPC_<LOOP>_<J>_WORST_CASE_TESTS is the tighter count of the tables

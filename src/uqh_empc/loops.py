@@ -8,7 +8,26 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-__all__ = ["Loop", "ATTITUDE", "ALTITUDE", "LOOPS", "loop_spec"]
+__all__ = ["Axis", "Loop", "ATTITUDE", "ALTITUDE", "LOOPS", "loop_spec"]
+
+
+@dataclass(frozen=True)
+class Axis:
+    """The signals of one axis of a loop: they move together under the loop's symmetries.
+
+    Attributes
+    ----------
+    states : tuple of str
+        The axis's states (error coordinates).
+    input : str
+        Its input (the parameter ``<input>_prev`` and the decisions ``delta_<input>[i]``).
+    disturbance : str
+        Its disturbance-estimate component.
+    """
+
+    states: tuple[str, ...]
+    input: str
+    disturbance: str
 
 
 @dataclass(frozen=True)
@@ -34,6 +53,7 @@ class Loop:
     input_units: tuple[str, ...]
     disturbance_names: tuple[str, ...]
     disturbance_units: tuple[str, ...]
+    axes: tuple[Axis, ...] = ()
 
     @property
     def n_x(self) -> int:
@@ -74,6 +94,11 @@ ATTITUDE = Loop(
     input_units=("N", "N", "N m"),
     disturbance_names=("d_phi", "d_theta", "d_psi"),
     disturbance_units=("rad/s^2", "rad/s^2", "rad/s^2"),
+    axes=(
+        Axis(("phi_e", "phi_dot"), "U2", "d_phi"),
+        Axis(("theta_e", "theta_dot"), "U3", "d_theta"),
+        Axis(("psi_e", "psi_dot"), "U4", "d_psi"),
+    ),
 )
 
 ALTITUDE = Loop(
@@ -84,6 +109,7 @@ ALTITUDE = Loop(
     input_units=("N",),
     disturbance_names=("d_z",),
     disturbance_units=("m/s^2",),
+    axes=(Axis(("z_e", "w_e", "iota"), "dU1", "d_z"),),
 )
 
 LOOPS = {"attitude": ATTITUDE, "altitude": ALTITUDE}

@@ -41,6 +41,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mpt import MPQP
+from mpt.symmetry import Block
 from uqh_empc.config import Config
 from uqh_empc.loops import loop_spec
 from uqh_empc.pwa import Mode, mode as get_mode
@@ -309,6 +310,16 @@ class ParameterLayout:
     def n_constraints(self) -> int:
         """Number of constraint rows."""
         return len(self.constraint_names)
+
+    def axis_blocks(self) -> tuple[Block, ...]:
+        """The loop's axes as :class:`mpt.symmetry.Block` s: each axis's states, previous input and
+        disturbance, and its input's moves ``delta_<input>[i]`` (the signals that move together)."""
+        blocks = []
+        for axis in loop_spec(self.loop).axes:
+            params = [*axis.states, f"{axis.input}_prev", axis.disturbance]
+            moves = [name for name in self.decision_names if name.startswith(f"delta_{axis.input}[")]
+            blocks.append(Block(tuple(self.names.index(p) for p in params), tuple(self.decision_names.index(d) for d in moves)))
+        return tuple(blocks)
 
     @property
     def state_slice(self) -> slice:

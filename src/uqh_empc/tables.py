@@ -32,10 +32,22 @@ class OutputDirectoryError(ValueError):
 
 
 def npz_bytes(arrays: Mapping[str, np.ndarray]) -> bytes:
-    """A deterministic ``.npz`` (zip of ``.npy``) of ``arrays`` in :data:`tableformat.ARRAYS` order."""
+    """A deterministic ``.npz`` (zip of ``.npy``) of ``arrays`` in :data:`tableformat.ARRAYS` order.
+
+    ``arrays`` holds a controller's model arrays (:data:`tableformat.MODEL_ARRAYS`) and, for a
+    stored controller, every array of :data:`tableformat.STORED_ARRAYS` as well.
+    """
+    names = [name for name in fmt.ARRAYS if name in arrays]
+    unknown = sorted(set(arrays) - set(fmt.ARRAYS))
+    missing = [name for name in fmt.MODEL_ARRAYS if name not in arrays]
+    partial = [name for name in fmt.STORED_ARRAYS if name not in arrays] if set(names) - set(fmt.MODEL_ARRAYS) else []
+    if unknown or missing or partial:
+        raise ValueError(f"a data file holds the model arrays, and a stored one every table array; "
+                         f"unknown {unknown}, missing {missing + partial}")  # fmt: skip
     buffer = io.BytesIO()
     with zipfile.ZipFile(buffer, "w", compression=zipfile.ZIP_STORED) as archive:
-        for name, (dtype, ndim) in fmt.ARRAYS.items():
+        for name in names:
+            dtype, ndim = fmt.ARRAYS[name]
             array = np.ascontiguousarray(arrays[name], dtype=np.dtype(dtype))
             if array.ndim != ndim:
                 raise ValueError(f"array {name!r} must have {ndim} dimension(s); got shape {array.shape}")

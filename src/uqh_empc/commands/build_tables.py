@@ -29,6 +29,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
         "some files), each checked byte for byte against the manifest's sha256",
     )  # fmt: skip
     parser.add_argument(
+        "--symmetry", choices=("on", "off"), default="on",
+        help="on (default): build each orbit of modes under the axis symmetries once, on a fundamental domain; "
+        "off: every mode on its whole box",
+    )  # fmt: skip
+    parser.add_argument(
         "--check-samples", default="10000", metavar="N",
         help="samples of each controller's equivalence check against the online QP (default 10000; 0: none)",
     )  # fmt: skip
@@ -97,13 +102,16 @@ class _Progress:
     def done(self, build) -> None:
         name = f"{build.loop}-{build.mode}"
         c = build.counts
-        line = (f"{name}: {c['regions']} regions, laws {'/'.join(map(str, c['laws']))}, "
-                f"tree {c['tree_nodes']} nodes depth {c['depth_max']} lists <= {c['list_length_max']}, "
-                f"{build.timings['total']:.1f} s")  # fmt: skip
+        if not build.stored:
+            line = f"{name}: the image of {build.loop}-{build.representative} (its tables serve it)"
+        else:
+            line = (f"{name}: {c['regions']} regions, laws {'/'.join(map(str, c['laws']))}, "
+                    f"tree {c['tree_nodes']} nodes depth {c['depth_max']} lists <= {c['list_length_max']}, "
+                    f"{build.timings['total']:.1f} s")  # fmt: skip
         bar = self.bars.get(name)
         if bar is not None:
-            bar.n = c["regions"]
-            bar.set_postfix_str(f"done in {build.timings['total']:.1f} s")
+            bar.n = c.get("regions", 0)
+            bar.set_postfix_str(f"done in {build.timings['total']:.1f} s" if build.stored else line.split(": ", 1)[1])
             bar.refresh()
         else:
             print(line, file=sys.stderr, flush=True)
@@ -132,7 +140,7 @@ def run(args: argparse.Namespace) -> int:
         check_output_directory(out, config.to_dict(), args.force)
     except OutputDirectoryError as exc:
         raise UserError(str(exc)) from None
-    settings = BuildSettings(check_samples=check_samples)
+    settings = BuildSettings(check_samples=check_samples, symmetry=args.symmetry == "on")
     names = [f"{loop}-{mode}" for loop, mode in controllers_of(config)]
     executor, closer = _executor(args.executor, jobs)
     progress = _Progress(names)

@@ -17,7 +17,12 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 def rows(table_set, log: dict | None = None) -> list[dict]:
     """One summary dict per controller (the columns of the info table); ``log``: the set's build log
-    (:func:`uqh_empc.tables.read_build_log`; read when omitted)."""
+    (:func:`uqh_empc.tables.read_build_log`; read when omitted).
+
+    A mapped controller (the image of its orbit's representative) has no tables of its own: its
+    counts are zero, ``representative`` names the controller whose tables serve it, and its bytes
+    are its own normalisation's.
+    """
     from uqh_empc.export_c import resolved_bytes
     from uqh_empc.runtime.tables import embedded_bytes
     from uqh_empc.tables import read_build_log
@@ -27,48 +32,67 @@ def rows(table_set, log: dict | None = None) -> list[dict]:
     for entry in table_set.manifest["controllers"]:
         name = f"{entry['loop']}-{entry['mode']}"
         table = table_set.controller(entry["loop"], entry["mode"])
-        c = entry["counts"]
-        out.append({
+        stored = entry["representative"] == entry["mode"]
+        c = entry["counts"] if stored else {}
+        domain = entry.get("domain") if stored else None
+        row = {
             "controller": name,
-            "regions": c["regions"],
-            "laws": c["laws"],
-            "joint_laws": c["joint_laws"],
-            "tree_nodes": c["tree_nodes"],
-            "depth_max": c["depth_max"],
-            "list_length_max": c["list_length_max"],
-            "worst_case_tests": c["worst_case_tests"],
-            "sampled_tests_mean": c.get("sampled_tests_mean"),  # schema 3 builds record it
+            "representative": f"{entry['loop']}-{entry['representative']}",
+            "stabiliser": len(domain["elements"]) if domain else 1,
+            "domain_keys": [entry["parameter_names"][k] for k in domain["keys"]] if domain else [],
+            "regions": c.get("regions", 0),
+            "laws": c.get("laws", []),
+            "joint_laws": c.get("joint_laws", 0),
+            "tree_nodes": c.get("tree_nodes", 0),
+            "depth_max": c.get("depth_max", 0),
+            "list_length_max": c.get("list_length_max", 0),
+            "worst_case_tests": c.get("worst_case_tests", 0),
+            "sampled_tests_mean": c.get("sampled_tests_mean"),
+            "worst_case_flops": dict(entry["worst_case_flops"]) if stored else {},
             "file_bytes": entry["bytes"],
-            "embedded_bytes_double": embedded_bytes(table, "double"),
-            "embedded_bytes_float": embedded_bytes(table, "float"),
-            "resolved_rows_bytes": resolved_bytes(table),  # added by export-c --layout fast (the default)
             "build_seconds": log.get(name, {}).get("timings", {}).get("total"),
-        })  # fmt: skip
+        }
+        for rep in ("laws", "active-set"):
+            for precision in ("double", "float"):
+                key = f"embedded_bytes_{precision}" if rep == "laws" else f"active_set_bytes_{precision}"
+                row[key] = embedded_bytes(table, precision, rep)
+        row["resolved_rows_bytes"] = resolved_bytes(table) if stored and table.representation == "laws" else 0
+        out.append(row)
     return out
 
 
 def print_summary(table_set, stream: TextIO, log: dict | None = None) -> None:
     """The human table of :func:`rows`, with a total line."""
     data = rows(table_set, log)
-    header = (f"{'controller':12s} {'regions':>8s} {'laws':>14s} {'nodes':>8s} {'depth':>5s} {'list':>4s} "
-              f"{'tests':>6s} {'mean':>6s} {'C double':>10s} {'C float':>9s} {'+fast':>9s} {'build s':>8s}")  # fmt: skip
+    header = (f"{'controller':12s} {'group':>12s} {'regions':>8s} {'laws':>14s} {'nodes':>6s} {'depth':>5s} "
+              f"{'list':>4s} {'mean':>5s} {'flops laws':>10s} {'active-set':>10s} {'C float':>9s} {'AS float':>9s} "
+              f"{'build s':>7s}")  # fmt: skip
     print(header, file=stream)
     for r in data:
         build = "-" if r["build_seconds"] is None else f"{r['build_seconds']:.1f}"
         mean = "-" if r["sampled_tests_mean"] is None else f"{r['sampled_tests_mean']:.1f}"
+        if r["representative"] != r["controller"]:
+            group = f"= {r['representative']}"
+            print(f"{r['controller']:12s} {group:>12s} {'':>8s} {'':>14s} {'':>6s} {'':>5s} {'':>4s} {'':>5s} {'':>10s} "
+                  f"{'':>10s} {r['embedded_bytes_float']:9d} {r['active_set_bytes_float']:9d} {'':>7s}", file=stream)  # fmt: skip
+            continue
+        group = f"stab {r['stabiliser']}"
+        flops = r["worst_case_flops"]
         print(
-            f"{r['controller']:12s} {r['regions']:8d} {'/'.join(map(str, r['laws'])):>14s} "
-            f"{r['tree_nodes']:8d} {r['depth_max']:5d} {r['list_length_max']:4d} {r['worst_case_tests']:6d} {mean:>6s} "
-            f"{r['embedded_bytes_double']:10d} {r['embedded_bytes_float']:9d} {r['resolved_rows_bytes']:9d} {build:>8s}",
+            f"{r['controller']:12s} {group:>12s} {r['regions']:8d} {'/'.join(map(str, r['laws'])):>14s} "
+            f"{r['tree_nodes']:6d} {r['depth_max']:5d} {r['list_length_max']:4d} {mean:>5s} {flops['laws']:10d} "
+            f"{flops['active-set']:10d} {r['embedded_bytes_float']:9d} {r['active_set_bytes_float']:9d} {build:>7s}",
             file=stream,
         )
     total_build = sum(r["build_seconds"] or 0.0 for r in data)
     print(
-        f"{'total':12s} {sum(r['regions'] for r in data):8d} {'':>14s} {sum(r['tree_nodes'] for r in data):8d} {'':>25s} "
-        f"{sum(r['embedded_bytes_double'] for r in data):10d} {sum(r['embedded_bytes_float'] for r in data):9d} "
-        f"{sum(r['resolved_rows_bytes'] for r in data):9d} {total_build:8.1f}",
+        f"{'total':12s} {'':>12s} {sum(r['regions'] for r in data):8d} {'':>14s} {sum(r['tree_nodes'] for r in data):6d} "
+        f"{'':>38s} {sum(r['embedded_bytes_float'] for r in data):9d} {sum(r['active_set_bytes_float'] for r in data):9d} "
+        f"{total_build:7.1f}",
         file=stream,
     )
+    print("(flops: the static worst case of one first move, per representation; bytes: embedded C data in float storage)",
+          file=stream)  # fmt: skip
 
 
 def run(args: argparse.Namespace) -> int:

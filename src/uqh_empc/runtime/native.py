@@ -40,6 +40,7 @@ from uqh_empc.runtime import batch_threads
 
 __all__ = [
     "descriptor_dims",
+    "MAX_ELEMENTS",
     "ENV_SWITCH",
     "ENV_CACHE",
     "MAX_THETA",
@@ -72,6 +73,21 @@ _POINTERS = ("center", "inv_scale", "theta_lo", "theta_hi", "laws", "tree_hp", "
              "list_offsets", "list_regions", "list_masks", "list_row_offsets", "list_rows", "hyperplanes",
              "region_offsets", "region_rows", "region_law")  # fmt: skip
 """The int32 dimensions and lengths, and the arrays, of ``uqh_empc_controller`` in its field order."""
+_KKT_INTS = ("representation", "n_rows", "n_sets", "len_set_rows")
+_KKT_POINTERS = ("region_sets", "set_offsets", "set_rows", "list_regions16", "list_row_masks", "kkt_r", "kkt_m",
+                 "kkt_k", "kkt_z")  # fmt: skip
+"""The active-set fields (runtime 6.0), in field order."""
+_POINTER_DTYPES = {"list_masks": np.uint32, "set_rows": np.uint8, "list_regions16": np.uint16, "list_row_masks": np.uint64}
+"""The arrays that are not int32 or float64 in the descriptor."""
+MAX_ELEMENTS = 16
+"""``UQH_EMPC_MAX_ELEMENTS`` of the compiled runtime (the header default)."""
+
+
+class _Element(ctypes.Structure):
+    """ctypes mirror of ``uqh_empc_element``."""
+
+    _fields_ = [("perm", ctypes.c_int8 * MAX_THETA), ("sign", ctypes.c_int8 * MAX_THETA),
+                ("u_perm", ctypes.c_int8 * MAX_OUTPUTS), ("u_sign", ctypes.c_int8 * MAX_OUTPUTS)]  # fmt: skip
 
 
 class _Controller(ctypes.Structure):
@@ -82,6 +98,11 @@ class _Controller(ctypes.Structure):
         + [("box_tol", ctypes.c_double), ("list_tol", ctypes.c_double)]
         + [(name, ctypes.c_void_p) for name in _POINTERS]
         + [("law_offsets", ctypes.c_int32 * (MAX_OUTPUTS + 1))]
+        + [(name, ctypes.c_int32) for name in _KKT_INTS]
+        + [("kkt_tol", ctypes.c_double)]
+        + [(name, ctypes.c_void_p) for name in _KKT_POINTERS]
+        + [("n_elements", ctypes.c_int32), ("n_keys", ctypes.c_int32), ("keys", ctypes.c_int8 * MAX_THETA),
+           ("elements", ctypes.c_void_p), ("representative", ctypes.c_void_p), ("image", _Element)]
     )
 
 
@@ -95,7 +116,7 @@ class _Frame(ctypes.Structure):
 
 # Reports the C layouts of uqh_empc_controller and of the single call's frame, so that the ctypes
 # mirrors are checked, not trusted.
-_LAYOUT = _FIELDS + 5  # the controller's field offsets, the two limits, the frame's two offsets and size
+_LAYOUT = _FIELDS + 7  # the controller's field offsets, four limits, the frame's two offsets and size
 _SHIM = f"""
 #include <math.h>
 #include <stddef.h>
@@ -113,7 +134,8 @@ size_t uqh_empc_native_layout(size_t *offsets, size_t n)
 {{
     const size_t o[{_LAYOUT}] = {{
         {", ".join(f"offsetof(uqh_empc_controller, {name})" for name, _ in _Controller._fields_)},
-        (size_t)UQH_EMPC_MAX_THETA, (size_t)UQH_EMPC_MAX_OUTPUTS, offsetof(uqh_empc_native_frame, du0),
+        (size_t)UQH_EMPC_MAX_THETA, (size_t)UQH_EMPC_MAX_OUTPUTS, (size_t)UQH_EMPC_MAX_ELEMENTS,
+        sizeof(uqh_empc_element), offsetof(uqh_empc_native_frame, du0),
         offsetof(uqh_empc_native_frame, law), sizeof(uqh_empc_native_frame)}};
     size_t i;
     for (i = 0; i < n && i < {_LAYOUT}; ++i) {{
@@ -275,7 +297,8 @@ def _load() -> ctypes.CDLL:
     size = lib.uqh_empc_native_layout(offsets, _LAYOUT)
     mirror = [getattr(_Controller, name).offset for name, _ in _Controller._fields_]
     frame = [_Frame.du0.offset, _Frame.law.offset, ctypes.sizeof(_Frame)]
-    if size != ctypes.sizeof(_Controller) or list(offsets) != [*mirror, MAX_THETA, MAX_OUTPUTS, *frame]:
+    limits = [MAX_THETA, MAX_OUTPUTS, MAX_ELEMENTS, ctypes.sizeof(_Element)]
+    if size != ctypes.sizeof(_Controller) or list(offsets) != [*mirror, *limits, *frame]:
         raise OSError(f"{target}: the C descriptor or frame layout does not match the ctypes mirrors")
     # int uqh_empc_native_one(frame, theta): OK (0) or the negated status; called without argument
     # conversion (with ctypes objects and bytes only): faster than declared argtypes
@@ -324,6 +347,21 @@ def _reset() -> None:
         _state.clear()
 
 
+def _active_set_dims(table: Any) -> dict[str, int]:
+    """The int32 dimensions and array lengths of an active-set table's descriptor, by field name."""
+    a = table.arrays
+    n_nodes = a["node_hp"].shape[0]
+    return {
+        "n_theta": table.n_theta, "n_u": table.n_u, "n_tree_hp": a["tree_hp"].shape[0], "n_nodes": n_nodes,
+        "tree_depth": int(a["tree_depth"][0]), "n_lists": a["list_offsets"].shape[0] - 1,
+        "n_regions": a["region_sets"].shape[0] - 1, "len_center": table.n_theta, "len_tree_hp": int(a["tree_hp"].size),
+        "len_nodes": n_nodes, "len_list_offsets": a["list_offsets"].shape[0], "len_list_regions": a["list_regions"].shape[0],
+        "len_region_offsets": a["region_sets"].shape[0], "len_tree_axis": a["tree_hp"].shape[0],
+        "representation": 1, "n_rows": a["kkt_r"].shape[0], "n_sets": a["set_offsets"].shape[0] - 1,
+        "len_set_rows": a["set_rows"].shape[0],
+    }  # fmt: skip
+
+
 def descriptor_dims(table: Any, len_list_rows: int) -> dict[str, int]:
     """The int32 dimensions and array lengths of a controller's ``uqh_empc_controller``, by field name.
 
@@ -354,31 +392,43 @@ def descriptor_dims(table: Any, len_list_rows: int) -> dict[str, int]:
     return {name: int(dims[name]) for name in _INTS}
 
 
+def _elements(perm: np.ndarray, sign: np.ndarray, u_perm: np.ndarray, u_sign: np.ndarray) -> ctypes.Array:
+    """ctypes ``uqh_empc_element`` s of the rows of the given maps."""
+    out = (_Element * perm.shape[0])()
+    for e in range(perm.shape[0]):
+        n, u = perm.shape[1], u_perm.shape[1]
+        out[e].perm[:n], out[e].sign[:n] = [int(x) for x in perm[e]], [int(x) for x in sign[e]]
+        out[e].u_perm[:u], out[e].u_sign[:u] = [int(x) for x in u_perm[e]], [int(x) for x in u_sign[e]]
+    return out
+
+
 class NativeEvaluator:
     """One controller's C descriptor over its numpy arrays, and its single evaluation.
 
     Parameters
     ----------
-    table : ControllerTable
+    table : ControllerTable, ActiveSetTable or MappedTable
     lib : ctypes library from :func:`_library`
+    resolved : (offsets, refs), optional
+        A laws table's resolved list rows (:meth:`ControllerTable.entry_row_refs`).
+    representative : NativeEvaluator, optional
+        A mapped table's: the descriptor it evaluates through.
     """
 
-    def __init__(self, table: Any, lib: ctypes.CDLL, resolved: tuple[np.ndarray, np.ndarray] | None = None) -> None:
+    def __init__(self, table: Any, lib: ctypes.CDLL, resolved: tuple[np.ndarray, np.ndarray] | None = None,
+                 representative: NativeEvaluator | None = None) -> None:  # fmt: skip
         a = dict(table.arrays)
-        # the resolved list rows (the faster lists): (offsets, refs) of ControllerTable.entry_row_refs
-        a["list_row_offsets"], a["list_rows"] = table.entry_row_refs() if resolved is None else resolved
-        a["tree_axis"] = table.tree_axes()
-        keep = {}
-        for name in _POINTERS:
-            # int64 offsets: exact in int32 (checked); the list masks stay uint32
-            dtype = {"f": np.float64, "u": np.uint32}.get(a[name].dtype.kind, np.int32)
-            arr = np.ascontiguousarray(a[name], dtype=dtype)
-            keep[name] = arr if arr.size else np.zeros(1, dtype=dtype)
-        d = _Controller(**descriptor_dims(table, a["list_rows"].size), box_tol=table.box_tolerance,
-                        list_tol=table.list_tolerance)  # fmt: skip
-        for name, arr in keep.items():
-            setattr(d, name, arr.ctypes.data)
-        d.law_offsets[: table.n_u + 1] = [int(v) for v in a["law_offsets"]]
+        keep: dict[str, Any] = {}
+        if representative is not None:  # a mapped controller: its box and its image map
+            d = _Controller(n_theta=table.n_theta, n_u=table.n_u, len_center=table.n_theta, box_tol=table.box_tolerance)
+            for name in ("center", "inv_scale", "theta_lo", "theta_hi"):
+                keep[name] = np.ascontiguousarray(a[name], dtype=np.float64)
+                setattr(d, name, keep[name].ctypes.data)
+            d.representative = ctypes.addressof(representative._desc)
+            d.image = _elements(table.theta_perm, table.theta_sign, table.u_perm, table.u_sign)[0]
+            keep["representative"] = representative
+        else:
+            d = self._stored(table, a, keep, resolved)
         self._keep = keep  # the descriptor points into these arrays
         self._desc = d
         self._desc_arg = ctypes.c_void_p(ctypes.addressof(d))
@@ -387,6 +437,41 @@ class NativeEvaluator:
         self._local = threading.local()  # per-thread argument buffers: the call is reentrant
         self.n_theta, self.n_u = table.n_theta, table.n_u
         self.shape = (self.n_theta,)
+
+    @staticmethod
+    def _stored(table: Any, a: dict[str, Any], keep: dict[str, Any], resolved) -> _Controller:
+        """The descriptor of a stored table (either representation, with its domain)."""
+        laws = table.representation == "laws"
+        a["tree_axis"] = table.tree_axes()
+        if laws:
+            # the resolved list rows (the faster lists): (offsets, refs) of ControllerTable.entry_row_refs
+            a["list_row_offsets"], a["list_rows"] = table.entry_row_refs() if resolved is None else resolved
+            names = _POINTERS
+        else:
+            a["list_regions16"] = a["list_regions"]
+            names = ("center", "inv_scale", "theta_lo", "theta_hi", "tree_hp", "tree_axis", "node_hp", "node_next",
+                     "list_offsets", *_KKT_POINTERS)  # fmt: skip
+        for name in names:
+            # int64 offsets: exact in int32 (checked); the list masks stay uint32
+            dtype = _POINTER_DTYPES.get(name, np.float64 if a[name].dtype.kind == "f" else np.int32)
+            arr = np.ascontiguousarray(a[name], dtype=dtype)
+            keep[name] = arr if arr.size else np.zeros(1, dtype=dtype)
+        if laws:
+            d = _Controller(**descriptor_dims(table, a["list_rows"].size), box_tol=table.box_tolerance,
+                            list_tol=table.list_tolerance)  # fmt: skip
+            d.law_offsets[: table.n_u + 1] = [int(v) for v in a["law_offsets"]]
+        else:
+            d = _Controller(**_active_set_dims(table), box_tol=table.box_tolerance, kkt_tol=table.tolerance)
+        for name in names:
+            setattr(d, name, keep[name].ctypes.data)
+        domain = table.domain
+        d.n_elements = domain.order
+        if domain.order > 1:
+            keep["elements"] = _elements(domain.theta_perm, domain.theta_sign, domain.u_perm, domain.u_sign)
+            d.elements = ctypes.addressof(keep["elements"])
+            d.n_keys = len(domain.keys)
+            d.keys[: len(domain.keys)] = list(domain.keys)
+        return d
 
     def _buffers(self) -> tuple[np.ndarray, _Frame, ctypes.c_void_p]:
         """This thread's frame of the single call: ``(du0 view, frame, frame pointer)``."""
@@ -458,15 +543,16 @@ class NativeEvaluator:
 
 
 def evaluator(table: Any) -> NativeEvaluator | None:
-    """The native evaluator of a :class:`ControllerTable`, or None (use numpy).
+    """The native evaluator of a controller table, or None (use numpy).
 
     None without the compiled runtime, beyond its ``MAX_THETA`` / ``MAX_OUTPUTS``, when an
-    array has more entries than int32 indices reach, or when the product of the law counts
-    (the range of the int64 law index) exceeds ``2**63 - 1``.
+    array has more entries than int32 indices reach, when the product of the law counts
+    (the range of the int64 law index) exceeds ``2**63 - 1``, or (active-set) with more
+    regions than 16-bit list entries name.
 
     Parameters
     ----------
-    table : ControllerTable
+    table : ControllerTable, ActiveSetTable or MappedTable
 
     Returns
     -------
@@ -475,12 +561,22 @@ def evaluator(table: Any) -> NativeEvaluator | None:
     lib = _library()
     if lib is None or table.n_theta > MAX_THETA or table.n_u > MAX_OUTPUTS:
         return None
+    if hasattr(table, "representative"):
+        rep = table.representative._native_evaluator()
+        return None if rep is None else NativeEvaluator(table, lib, representative=rep)
+    if table.domain.order > MAX_ELEMENTS:
+        return None
     a = table.arrays
     try:
+        if table.representation == "active-set":
+            largest = max(a[name].size for name in ("tree_hp", "node_hp", "list_regions", "set_rows", "kkt_m"))
+            if a["region_sets"].shape[0] - 1 > 65535 or largest > 2**31 - 1:
+                return None
+            return NativeEvaluator(table, lib)
         counts = np.diff(a["law_offsets"]).astype(object)
         resolved = table.entry_row_refs()
         largest = max([a[name].size for name in _POINTERS if name in a] + [resolved[1].size])
-        if int(np.prod(counts)) > 2**63 - 1 or largest > 2**31 - 1:
+        if int(np.prod(counts)) * MAX_ELEMENTS > 2**63 - 1 or largest > 2**31 - 1:
             return None  # the law index does not fit the runtime's int64, or an index its int32
         return NativeEvaluator(table, lib, resolved)
     except (ValueError, TypeError, OverflowError):

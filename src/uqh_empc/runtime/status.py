@@ -28,6 +28,9 @@ class Status(IntEnum):
     BAD_TABLE
         The law could not be evaluated (a corrupt table, no region found, or a failed
         online solve).
+    UNCERTIFIED
+        An active-set table found no candidate that the KKT conditions certify at the
+        parameter (the build proves this cannot happen in the box): no move.
     """
 
     OK = 0
@@ -35,6 +38,7 @@ class Status(IntEnum):
     OUTSIDE_BOX = 2
     NON_FINITE = 3
     BAD_TABLE = 4
+    UNCERTIFIED = 5
 
     @property
     def usable(self) -> bool:

@@ -1,26 +1,22 @@
-"""The table-set file format (schema 1): names, dtypes and shape rules, shared by writer and loader.
+"""The table-set file format (schema 4): names, dtypes and shape rules, shared by writer and loader.
 
-Numpy-only. See ``docs/table-format.md`` for the full description.
+Numpy-only. See ``docs/table-format.md`` for the full description. The tree and the two
+representations' arrays, their rules and tolerances are the explicit-table contract of
+:mod:`mpt.table_contract`; this module adds the controller's model arrays and the files.
 """
 
 from __future__ import annotations
 
-SCHEMA = 3
+from mpt.table_contract import (
+    ACTIVE_SET_ARRAYS, BOX_TOLERANCE, LAWS_ARRAYS, LEAF, LIST_LEAF, LIST_TOLERANCE, REPRESENTATION_ARRAYS,
+    REPRESENTATIONS, TREE_ARRAYS,
+)  # fmt: skip
+
+SCHEMA = 4
 MANIFEST = "manifest.json"
 BUILD_LOG = "build-log.json"
 ZIP_DATE_TIME = (1980, 1, 1, 0, 0, 0)
 """Fixed timestamp of every zip entry (deterministic files)."""
-
-BOX_TOLERANCE = 1e-9
-"""Default slack of the runtime box check, in normalised units."""
-
-LIST_TOLERANCE = 1e-9
-"""Default slack of the list-leaf region checks, in normalised units."""
-
-LEAF = -1
-"""``node_hp`` of a leaf resolved to one region (``node_next`` is the region)."""
-LIST_LEAF = -2
-"""``node_hp`` of a list leaf (``node_next`` is the list)."""
 
 LOOPS = ("attitude", "altitude")
 
@@ -35,25 +31,11 @@ def json_text(obj) -> str:
 
     return json.dumps(obj, sort_keys=True, indent=1, ensure_ascii=True, allow_nan=False) + "\n"
 
-# name -> (dtype, ndim); the order is the order of the entries in the data file.
-ARRAYS: dict[str, tuple[str, int]] = {
+MODEL_ARRAYS: dict[str, tuple[str, int]] = {
     "center": ("<f8", 1),
     "inv_scale": ("<f8", 1),
     "theta_lo": ("<f8", 1),
     "theta_hi": ("<f8", 1),
-    "laws": ("<f8", 2),
-    "law_offsets": ("<i8", 1),
-    "tree_hp": ("<f8", 2),
-    "node_hp": ("<i4", 1),
-    "node_next": ("<i4", 1),
-    "tree_depth": ("<i4", 1),
-    "list_offsets": ("<i8", 1),
-    "list_regions": ("<i4", 1),
-    "list_masks": ("<u4", 1),
-    "hyperplanes": ("<f8", 2),
-    "region_offsets": ("<i8", 1),
-    "region_rows": ("<i4", 1),
-    "region_law": ("<i4", 2),
     "A_d": ("<f8", 2),
     "B_d": ("<f8", 2),
     "B_dist": ("<f8", 2),
@@ -61,6 +43,13 @@ ARRAYS: dict[str, tuple[str, int]] = {
     "u_min": ("<f8", 1),
     "u_max": ("<f8", 1),
 }
+"""Every controller's arrays: its box, its normalisation and its prediction model."""
+
+STORED_ARRAYS: dict[str, tuple[str, int]] = {**TREE_ARRAYS, **LAWS_ARRAYS, **ACTIVE_SET_ARRAYS}
+"""The arrays a stored controller (its orbit's representative) adds: the tree and both representations."""
+
+# name -> (dtype, ndim); the order is the order of the entries in the data file.
+ARRAYS: dict[str, tuple[str, int]] = {**MODEL_ARRAYS, **STORED_ARRAYS}
 
 FLOAT_ARRAYS = tuple(name for name, (dtype, _) in ARRAYS.items() if dtype == "<f8")
 

@@ -12,25 +12,27 @@ import hashlib
 import io
 import json
 import zipfile
-from dataclasses import dataclass
 from pathlib import Path
 from types import MappingProxyType
 from typing import Any
 
 import numpy as np
 
+from mpt import table_contract as contract
 from uqh_empc.config import Config, config_from_dict
-from uqh_empc.loops import loop_spec
 from uqh_empc.runtime import tableformat as fmt
 from uqh_empc.runtime.source import ModeModel
 from uqh_empc.runtime.status import Status
+from uqh_empc.runtime.table_base import Domain, Evaluation, TableBase, TableError, dot_rows, real_array
 
-__all__ = ["TableError", "ControllerTable", "Evaluation", "TableSet", "load_tables", "read_manifest", "manifest_checksum", "embedded_bytes"]
+__all__ = [
+    "TableError", "ControllerTable", "Evaluation", "TableSet", "load_tables", "read_manifest", "manifest_checksum",
+    "embedded_bytes", "stored_evaluators",
+]  # fmt: skip
 
 
 _UNSET = object()
 _NO_MODES = MappingProxyType({})  # the modes of a loop without any
-_STATUS = tuple(Status(v) for v in range(max(Status) + 1))
 
 
 ONE_SHOT_CANDIDATES = 4096
@@ -38,16 +40,8 @@ ONE_SHOT_CANDIDATES = 4096
 list: no Python loop); larger batches are checked rank by rank, only for unresolved points."""
 
 
-def _dot(rows: np.ndarray, t: np.ndarray) -> np.ndarray:
-    """Row-wise dot products ``sum_i rows[p, i] * t[p, i]`` summed left to right (the C runtime's order)."""
-    s = rows[:, 0] * t[:, 0]
-    for i in range(1, rows.shape[1]):
-        s = s + rows[:, i] * t[:, i]
-    return s
-
-
 def _dot_rows(columns: np.ndarray, rows: np.ndarray, t: np.ndarray, points: np.ndarray) -> np.ndarray:
-    """``sum_i columns[i][rows[k]] * t[points[k], i]`` for every k, summed left to right as :func:`_dot`
+    """``sum_i columns[i][rows[k]] * t[points[k], i]`` for every k, summed left to right as :func:`dot_rows`
     (the same roundings), gathering one column at a time: ``columns`` is the (n + 1, H) transpose
     of the hyperplane rows, ``t`` (P, n)."""
     s = np.take(columns[0], rows) * np.take(t[:, 0], points)
@@ -59,27 +53,14 @@ def _dot_rows(columns: np.ndarray, rows: np.ndarray, t: np.ndarray, points: np.n
 
 
 def _tested(masks: np.ndarray, local: np.ndarray) -> np.ndarray:
-    """Whether row ``local`` of a region is tested under list mask ``masks`` (elementwise): ``local >= 64``
-    or bit ``local`` set (docs/table-format.md)."""
-    bit = (masks >> np.minimum(local, 31).astype(np.uint32)) & np.uint32(1)
-    return (bit == 1) | (local >= 32)
+    """Whether row ``local`` of a region is tested under list mask ``masks`` (elementwise): the rule of
+    :func:`mpt.table_contract.row_tested` (``local >= MASK_BITS`` or bit ``local`` set)."""
+    bit = (masks >> np.minimum(local, contract.MASK_BITS - 1).astype(np.uint32)) & np.uint32(1)
+    return (bit == 1) | (local >= contract.MASK_BITS)
 
 
 _F8 = np.dtype(np.float64)
-
-
-def _real_array(theta: Any) -> np.ndarray:
-    """``theta`` as a float64 array; a :class:`TypeError` naming ``theta`` if it holds no real numbers."""
-    if type(theta) is np.ndarray and theta.dtype is _F8:
-        return theta  # the common case, without asarray's argument handling
-    try:
-        return np.asarray(theta, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise TypeError(f"theta must be an array of real numbers; got {type(theta).__name__} ({exc})") from None
-
-
-class TableError(ValueError):
-    """A table set or file that cannot be used; the message names the file and the check."""
+_real_array = real_array
 
 
 def manifest_checksum(manifest: dict[str, Any]) -> str:
@@ -89,53 +70,37 @@ def manifest_checksum(manifest: dict[str, Any]) -> str:
     return hashlib.sha256(text.encode("ascii")).hexdigest()
 
 
-@dataclass(frozen=True)
-class Evaluation:
-    """Result of a batch evaluation.
+class ControllerTable(TableBase):
+    """One stored controller's ``laws`` table and its evaluator (see ``docs/table-format.md``).
 
-    Attributes
+    Parameters
     ----------
-    du0 : (P, n_u) ndarray
-        First moves (NaN rows where the status is not usable).
-    status : (P,) int8 ndarray
-        :class:`Status` codes.
-    law : (P,) int64 ndarray
-        Law index (mixed-radix combination of the per-output law indices), -1 on failure.
+    loop, mode, arrays, box_tolerance, file
+        As :class:`~uqh_empc.runtime.table_base.TableBase` (``arrays``: the model and every
+        stored array).
+    list_tolerance : float
+    domain : Domain, optional
+        The fundamental domain the table holds (default: the whole box).
     """
 
-    du0: np.ndarray
-    status: np.ndarray
-    law: np.ndarray
+    representation = "laws"
 
-
-@dataclass(frozen=True, eq=False)
-class ControllerTable:
-    """One controller's validated arrays and its evaluator (see ``docs/table-format.md``)."""
-
-    loop: str
-    mode: int
-    arrays: dict[str, np.ndarray]
-    box_tolerance: float
-    file: str
-    list_tolerance: float = fmt.LIST_TOLERANCE
-
-    def __post_init__(self) -> None:
-        a = self.arrays
-        self._check(a)
-        counts = np.diff(a["law_offsets"])
+    def __init__(self, loop: str, mode: int, arrays: dict[str, np.ndarray], box_tolerance: float, file: str,
+                 list_tolerance: float = fmt.LIST_TOLERANCE, domain: Domain | None = None) -> None:  # fmt: skip
+        super().__init__(loop, mode, arrays, box_tolerance, file)
+        self.list_tolerance = list_tolerance
+        self._check(arrays)
+        self.domain = domain or Domain.trivial(self.n_theta, self.n_u)
+        counts = np.diff(arrays["law_offsets"])
         radix = np.ones(counts.shape[0], dtype=np.int64)
         for j in range(1, counts.shape[0]):
             radix[j] = radix[j - 1] * max(1, int(counts[j - 1]))
-        object.__setattr__(self, "_radix", radix)
-        refs = a["region_rows"]
-        signed = a["hyperplanes"][np.abs(refs) - 1] * np.where(refs > 0, 1.0, -1.0)[:, None]
-        object.__setattr__(self, "_signed_rows", signed)
-        object.__setattr__(self, "_hyperplane_columns", np.ascontiguousarray(a["hyperplanes"].T))
+        self._radix = radix
+        refs = arrays["region_rows"]
+        self._signed_rows = arrays["hyperplanes"][np.abs(refs) - 1] * np.where(refs > 0, 1.0, -1.0)[:, None]
+        self._hyperplane_columns = np.ascontiguousarray(arrays["hyperplanes"].T)
 
     # -- validation --------------------------------------------------------------
-    def _fail(self, check: str) -> None:
-        raise TableError(f"{self.file}: {check}")
-
     def _check(self, a: dict[str, np.ndarray]) -> None:
         for name, (dtype, ndim) in fmt.ARRAYS.items():
             if name not in a:
@@ -145,25 +110,18 @@ class ControllerTable:
         for name in fmt.FLOAT_ARRAYS:
             if not np.all(np.isfinite(a[name])):
                 self._fail(f"array {name!r} has non-finite values")
-        spec = loop_spec(self.loop)
-        n, u = spec.n_theta, spec.n_u
-        for name in ("center", "inv_scale", "theta_lo", "theta_hi"):
-            if a[name].shape != (n,):
-                self._fail(f"array {name!r} must have shape ({n},); got {a[name].shape}")
-        if np.any(a["inv_scale"] <= 0):
-            self._fail("inv_scale must be positive")
-        if np.any(a["theta_lo"] > a["theta_hi"]):
-            self._fail("theta_lo exceeds theta_hi")
+        self._check_model()
+        n, u = self.n_theta, self.n_u
         for name in ("laws", "tree_hp", "hyperplanes"):
             if a[name].shape[1] != n + 1:
                 self._fail(f"array {name!r} must have {n + 1} columns; got {a[name].shape}")
-        self._check_offsets(a, "law_offsets", a["laws"].shape[0], u + 1)
+        self._check_offsets("law_offsets", a["laws"].shape[0], u + 1)
         if np.any(np.diff(a["law_offsets"]) < 1):
             self._fail("every output must have at least one law")
         ro = a["region_offsets"]
         if ro.shape[0] < 2:
             self._fail("region_offsets must describe at least one region")
-        self._check_offsets(a, "region_offsets", a["region_rows"].shape[0])
+        self._check_offsets("region_offsets", a["region_rows"].shape[0])
         N = ro.shape[0] - 1
         refs = a["region_rows"]
         if np.any(refs == 0) or np.any(np.abs(refs.astype(np.int64)) > a["hyperplanes"].shape[0]):
@@ -173,77 +131,15 @@ class ControllerTable:
         counts = np.diff(a["law_offsets"])
         if np.any(a["region_law"] < 0) or np.any(a["region_law"] >= counts[None, :]):
             self._fail("region_law references a law out of range")
-        self._check_tree(a, N)
-        shapes = {"A_d": (spec.n_x, spec.n_x), "B_d": (spec.n_x, u), "B_dist": (spec.n_x, spec.n_d),
-                  "u_ss_map": (u, spec.n_d), "u_min": (u,), "u_max": (u,)}  # fmt: skip
-        for name, shape in shapes.items():
-            if a[name].shape != shape:
-                self._fail(f"array {name!r} must have shape {shape}; got {a[name].shape}")
-
-    def _check_offsets(self, a: dict[str, np.ndarray], name: str, total: int, length: int | None = None) -> None:
-        o = a[name]
-        if (length is not None and o.shape != (length,)) or o.shape[0] < 1 or o[0] != 0 or o[-1] != total or np.any(np.diff(o) < 0):
-            size = f"{length} " if length is not None else ""
-            self._fail(f"array {name!r} must be {size}non-decreasing offsets from 0 to {total}")
-
-    def _check_tree(self, a: dict[str, np.ndarray], n_regions: int) -> None:
-        hp = a["node_hp"].astype(np.int64)
-        nxt = a["node_next"].astype(np.int64)
-        K = hp.shape[0]
-        if K < 1 or nxt.shape != (K,):
-            self._fail("node_hp and node_next must be one shape with at least one node")
-        if a["tree_depth"].shape != (1,) or a["tree_depth"][0] < 0:
-            self._fail("tree_depth must be one non-negative depth")
-        self._check_offsets(a, "list_offsets", a["list_regions"].shape[0])
-        n_lists = a["list_offsets"].shape[0] - 1
-        if np.any(np.diff(a["list_offsets"]) < 1):
-            self._fail("every list leaf must hold at least one region")
-        if np.any(a["list_regions"] < 0) or np.any(a["list_regions"] >= n_regions):
-            self._fail("list_regions references a region out of range")
+        self._check_tree(N)
         if a["list_masks"].shape != a["list_regions"].shape:
             self._fail(f"list_masks must have one mask per list entry ({a['list_regions'].shape[0]}); got {a['list_masks'].shape}")
-        internal = hp >= 0
-        idx = np.arange(K)
-        if np.any(hp < fmt.LIST_LEAF) or np.any(hp >= a["tree_hp"].shape[0]):
-            self._fail("node_hp references a hyperplane out of range")
-        if np.any(internal & ((nxt <= idx) | (nxt + 1 >= K))):
-            self._fail("an internal node's children must follow it and exist")
-        if np.any((hp == fmt.LEAF) & ((nxt < 0) | (nxt >= n_regions))):
-            self._fail("a leaf references a region out of range")
-        if np.any((hp == fmt.LIST_LEAF) & ((nxt < 0) | (nxt >= n_lists))):
-            self._fail("a list leaf references a list out of range")
-        # children follow their parents, so the depth is found in one forward pass
-        depth = np.zeros(K, dtype=np.int64)
-        for k in np.flatnonzero(internal):
-            depth[nxt[k]] = depth[nxt[k] + 1] = depth[k] + 1
-        if depth.max(initial=0) > a["tree_depth"][0]:
-            self._fail(f"a path is longer than the recorded depth {int(a['tree_depth'][0])}")
 
     # -- evaluation --------------------------------------------------------------
-    @property
-    def n_theta(self) -> int:
-        return int(self.arrays["center"].shape[0])
-
-    @property
-    def n_u(self) -> int:
-        return int(self.arrays["law_offsets"].shape[0] - 1)
-
-    def unit(self, theta: np.ndarray) -> np.ndarray:
-        """Normalised parameters ``(theta - center) * inv_scale``."""
-        return (theta - self.arrays["center"]) * self.arrays["inv_scale"]
-
     def walk(self, t: np.ndarray) -> np.ndarray:
-        """Region of each normalised point ``t`` (P, n) by the search tree, shape (P,)."""
+        """Region of each normalised point ``t`` (P, n) of the stored domain by the search tree, shape (P,)."""
         a = self.arrays
-        node = np.zeros(t.shape[0], dtype=np.int64)
-        for _ in range(int(a["tree_depth"][0])):
-            h = a["node_hp"][node]
-            live = np.flatnonzero(h >= 0)
-            if live.size == 0:
-                break
-            rows = a["tree_hp"][h[live]]
-            right = _dot(rows[:, :-1], t[live]) > rows[:, -1]
-            node[live] = a["node_next"][node[live]] + right
+        node = self.walk_leaves(t)
         region = a["node_next"][node].astype(np.int64)
         listed = np.flatnonzero(a["node_hp"][node] == fmt.LIST_LEAF)
         for chunk in np.array_split(listed, max(1, listed.size // 20000)):
@@ -344,19 +240,6 @@ class ControllerTable:
         entry, _, tested = self._entry_row_slots()
         return np.bincount(entry[tested], minlength=self.arrays["list_regions"].size).astype(np.int64)
 
-    def tree_axes(self) -> np.ndarray:
-        """The axis of every split row that is a unit vector, for the C runtime's ``tree_axis``.
-
-        Returns
-        -------
-        (T,) int64 ndarray
-            ``i`` when ``tree_hp[h, :n]`` is ``e_i`` (coefficient ``i`` exactly 1, the others exactly
-            0: the split is ``t_i <= c``, the same decision as the row's sum), else -1.
-        """
-        d = self.arrays["tree_hp"][:, :-1]
-        unit = ((d == 0.0) | (d == 1.0)).all(axis=1) & ((d == 1.0).sum(axis=1) == 1)
-        return np.where(unit, np.argmax(d, axis=1), -1).astype(np.int64)
-
     def entry_row_refs(self) -> tuple[np.ndarray, np.ndarray]:
         """Each list entry's tested rows resolved: the region rows its mask selects, in order.
 
@@ -384,82 +267,15 @@ class ControllerTable:
         """Evaluate the laws of regions ``region`` (P,) at ``t`` (P, n), shape (P, n_u)."""
         a = self.arrays
         rows = a["laws"][a["law_offsets"][:-1][None, :] + a["region_law"][region]]  # (P, u, n+1)
-        return np.stack([_dot(rows[:, j, :-1], t) + rows[:, j, -1] for j in range(rows.shape[1])], axis=1)
+        return np.stack([dot_rows(rows[:, j, :-1], t) + rows[:, j, -1] for j in range(rows.shape[1])], axis=1)
 
-    def evaluate(self, theta: Any) -> Evaluation:
-        """Evaluate first moves at a batch of parameters ``theta`` (P, n_theta) (or one, (n_theta,)).
-
-        Returns an :class:`Evaluation` (batched even for one parameter).
-        """
-        theta = _real_array(theta)
-        batch = theta.reshape(1, -1) if theta.ndim == 1 else theta
-        if batch.ndim != 2 or batch.shape[1] != self.n_theta:
-            raise ValueError(f"theta must have shape ({self.n_theta},) or (N, {self.n_theta}); got {theta.shape}")
-        P = batch.shape[0]
-        du0 = np.full((P, self.n_u), np.nan)
-        status = np.full(P, int(Status.OK), dtype=np.int8)
-        law = np.full(P, -1, dtype=np.int64)
-        finite = np.all(np.isfinite(batch), axis=1)
-        status[~finite] = Status.NON_FINITE
-        t = self.unit(np.where(finite[:, None], batch, 0.0))
-        inside = finite & np.all(np.abs(t) <= 1.0 + self.box_tolerance, axis=1)
-        status[finite & ~inside] = Status.OUTSIDE_BOX
-        ok = np.flatnonzero(inside)
-        if ok.size:
-            region = self.walk(t[ok])
-            du0[ok] = self.laws_at(region, t[ok])
-            law[ok] = self.arrays["region_law"][region].astype(np.int64) @ self._radix
-        return Evaluation(du0, status, law)
-
-    def evaluate_batch(self, theta: Any) -> Evaluation:
-        """:meth:`evaluate`, through the C runtime when it is available.
-
-        One C call, or one per thread for a large batch (at least
-        :data:`~uqh_empc.runtime.batch_threads.MIN_SHARE` rows per thread, up to
-        ``$UQH_EMPC_THREADS`` threads, default the usable CPUs; the same results). The C runtime gives the contract's results bit for bit (the same regions, laws and
-        ``du0`` as the scalar reference order); :meth:`evaluate`, the numpy walk, is the
-        fallback without a compiler (or with ``UQH_EMPC_NATIVE=0``) and agrees to rounding.
-        """
-        theta = _real_array(theta)
-        batch = theta.reshape(1, -1) if theta.ndim == 1 else theta
-        if batch.ndim != 2 or batch.shape[1] != self.n_theta:
-            raise ValueError(f"theta must have shape ({self.n_theta},) or (N, {self.n_theta}); got {theta.shape}")
-        native = self._native_evaluator()
-        if native is None:
-            return self.evaluate(batch)
-        return Evaluation(*native.batch(batch))
-
-    def _native_evaluator(self):
-        """The cached :class:`~uqh_empc.runtime.native.NativeEvaluator`, or None (numpy only)."""
-        native = self.__dict__.get("_native", _UNSET)
-        if native is _UNSET:
-            from uqh_empc.runtime import native as native_module
-
-            native = native_module.evaluator(self)
-            object.__setattr__(self, "_native", native)
-        return native
-
-    def evaluate_one(self, theta: Any) -> tuple[np.ndarray, Status, int]:
-        """First move at one parameter ``theta`` (n_theta,): ``(du0, status, law index)``.
-
-        Goes through the C runtime (:mod:`uqh_empc.runtime.native`) when a compiler is
-        available and ``UQH_EMPC_NATIVE`` is not 0, else through :meth:`evaluate`; the two
-        give the same results (``du0`` NaN and law -1 unless the status is OK).
-        """
-        du0, status, law = self._one(_real_array(theta))
-        return du0, _STATUS[status], law
-
-    def _one(self, theta: np.ndarray) -> tuple[np.ndarray, int, int]:
-        """``(du0, status code, law)`` at one float64 parameter: the native call when it applies."""
-        native = self.__dict__.get("_native", _UNSET)
-        if native is _UNSET:
-            native = self._native_evaluator()
-        if native is not None and theta.shape == native.shape:
-            return native(theta)
-        ev = self.evaluate(theta)
-        if ev.du0.shape[0] != 1:
-            raise ValueError(f"theta must have shape ({self.n_theta},); got {theta.shape}")
-        return ev.du0[0], int(ev.status[0]), int(ev.law[0])
+    def evaluate_unit(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """First moves at normalised points of the box: mapped into the stored domain, located, mapped back."""
+        t_d, e = self.domain.into(t)
+        region = self.walk(t_d)
+        du0 = self.domain.back(self.laws_at(region, t_d), e)
+        law = (self.arrays["region_law"][region].astype(np.int64) @ self._radix) * self.domain.order + e
+        return du0, np.zeros(t.shape[0], dtype=np.int8), law
 
     def locate_regions(self, theta: np.ndarray, tol: float = 1e-8) -> np.ndarray:
         """Sequential search (the reference): first region holding each parameter, -1 if none."""
@@ -476,14 +292,6 @@ class ControllerTable:
             first[hit] = r
         return first
 
-    def mode_model(self) -> ModeModel:
-        a = self.arrays
-        return ModeModel(
-            loop=self.loop, j=self.mode, A_d=a["A_d"], B_d=a["B_d"], B_dist=a["B_dist"], u_ss_map=a["u_ss_map"],
-            theta_lo=a["theta_lo"], theta_hi=a["theta_hi"], u_min=a["u_min"], u_max=a["u_max"],
-        )  # fmt: skip
-
-
 class TableSet:
     """A loaded table set: the configuration, the per-mode models and the explicit first-move laws.
 
@@ -497,11 +305,15 @@ class TableSet:
         The configuration the tables were built from.
     sha256 : str
         Identity of the set (the manifest checksum).
+    representation : str
+        The representation the stored controllers evaluate with (``"laws"`` or ``"active-set"``).
     """
 
-    def __init__(self, path: Path, manifest: dict[str, Any], controllers: dict[tuple[str, int], ControllerTable]):
+    def __init__(self, path: Path, manifest: dict[str, Any], controllers: dict[tuple[str, int], TableBase],
+                 representation: str = "laws") -> None:  # fmt: skip
         self.path = path
         self.manifest = manifest
+        self.representation = representation
         self._controllers = controllers
         self._single: dict[str, dict[int, Any]] = {}  # loop -> mode -> native first_move, or None
         self._config = config_from_dict(manifest["config"], source=str(path / fmt.MANIFEST))
@@ -632,18 +444,86 @@ def _check_entries(file: Path, entries: Any) -> None:
             raise TableError(f"{file}: controllers[{i}] has an invalid loop, mode or file name")
         if not _count(entry["bytes"]) or not isinstance(entry["sha256"], str):
             raise TableError(f"{file}: controllers[{i}] needs an integer bytes and a string sha256")
-        counts = entry.get("counts")
-        if (
-            not isinstance(counts, dict) or not all(_count(counts.get(k)) for k in _COUNTS)
-            or not isinstance(counts.get("laws"), list) or not all(_count(n) for n in counts["laws"])
-        ):  # fmt: skip
-            raise TableError(f"{file}: controllers[{i}].counts must hold the integer counts {', '.join(('laws',) + _COUNTS)}")
+        _check_symmetry(file, i, entry)
+        if entry.get("representative") == mode:
+            counts = entry.get("counts")
+            if (
+                not isinstance(counts, dict) or not all(_count(counts.get(k)) for k in _COUNTS)
+                or not isinstance(counts.get("laws"), list) or not all(_count(n) for n in counts["laws"])
+            ):  # fmt: skip
+                raise TableError(f"{file}: controllers[{i}].counts must hold the integer counts {', '.join(('laws',) + _COUNTS)}")
+            bounds = entry.get("worst_case_flops")
+            if not isinstance(bounds, dict) or set(bounds) != set(fmt.REPRESENTATIONS) or not all(_count(v) for v in bounds.values()):
+                raise TableError(f"{file}: controllers[{i}].worst_case_flops must hold an integer per representation {fmt.REPRESENTATIONS}")
         if (loop, mode) in seen:
             raise TableError(f"{file}: controller {loop}-{mode} listed twice")
         seen.add((loop, mode))
+    stored = {(e["loop"], e["mode"]) for e in entries if e["representative"] == e["mode"]}
+    for i, entry in enumerate(entries):
+        if (entry["loop"], entry["representative"]) not in stored:
+            raise TableError(f"{file}: controllers[{i}]'s representative {entry['loop']}-{entry['representative']} is not a stored controller of the set")
 
 
-def _read_arrays(file: Path, expected_bytes: int, expected_sha: str) -> dict[str, np.ndarray]:
+def _signed_permutation(value: Any, n: int) -> tuple[np.ndarray, np.ndarray] | None:
+    """``(perm, sign)`` of a ``{"perm", "sign"}`` record of ``n`` entries, or None if invalid."""
+    if not isinstance(value, dict) or set(value) != {"perm", "sign"}:
+        return None
+    perm, sign = value["perm"], value["sign"]
+    if not (isinstance(perm, list) and isinstance(sign, list) and len(perm) == n and len(sign) == n):
+        return None
+    if not all(type(x) is int for x in perm + sign) or sorted(perm) != list(range(n)) or any(x not in (-1, 1) for x in sign):
+        return None
+    return np.array(perm, dtype=np.int64), np.array(sign, dtype=np.int64)
+
+
+def _element(value: Any, n: int, n_u: int) -> tuple[np.ndarray, ...] | None:
+    """``(theta_perm, theta_sign, u_perm, u_sign)`` of an element record ``{"theta", "u"}``, or None."""
+    if not isinstance(value, dict) or set(value) != {"theta", "u"}:
+        return None
+    theta, u = _signed_permutation(value["theta"], n), _signed_permutation(value["u"], n_u)
+    return None if theta is None or u is None else (*theta, *u)
+
+
+def _check_symmetry(file: Path, i: int, entry: dict[str, Any]) -> None:
+    """The ``representative``, ``element`` and (stored) ``domain`` of controller entry ``i``."""
+    from uqh_empc.loops import loop_spec
+
+    spec = loop_spec(entry["loop"])
+    if not _count(entry.get("representative")):
+        raise TableError(f"{file}: controllers[{i}].representative must be a mode number")
+    if _element(entry.get("element"), spec.n_theta, spec.n_u) is None:
+        raise TableError(f"{file}: controllers[{i}].element must map theta and u by signed permutations")
+    if entry["representative"] != entry["mode"]:
+        return
+    domain = entry.get("domain")
+    if domain is None:
+        return
+    keys = domain.get("keys") if isinstance(domain, dict) else None
+    elements = domain.get("elements") if isinstance(domain, dict) else None
+    if (
+        not isinstance(keys, list) or not keys or not all(type(k) is int and 0 <= k < spec.n_theta for k in keys)
+        or not isinstance(elements, list) or not 1 <= len(elements) <= contract.MAX_ELEMENTS
+        or any(_element(e, spec.n_theta, spec.n_u) is None for e in elements)
+    ):  # fmt: skip
+        raise TableError(f"{file}: controllers[{i}].domain must hold key coordinates and 1..{contract.MAX_ELEMENTS} elements")
+    first = _element(elements[0], spec.n_theta, spec.n_u)
+    if not (np.array_equal(first[0], np.arange(spec.n_theta)) and np.all(first[1] == 1)):
+        raise TableError(f"{file}: controllers[{i}].domain must list the identity first")
+
+
+def _domain(entry: dict[str, Any]) -> Domain | None:
+    """The :class:`Domain` of a stored entry (None: the whole box)."""
+    from uqh_empc.loops import loop_spec
+
+    record = entry.get("domain")
+    if record is None:
+        return None
+    spec = loop_spec(entry["loop"])
+    parts = [_element(e, spec.n_theta, spec.n_u) for e in record["elements"]]
+    return Domain(tuple(record["keys"]), *(np.stack([p[k] for p in parts]) for k in range(4)))
+
+
+def _read_arrays(file: Path, expected_bytes: int, expected_sha: str, stored: bool = True) -> dict[str, np.ndarray]:
     try:
         blob = file.read_bytes()
     except FileNotFoundError:
@@ -664,6 +544,12 @@ def _read_arrays(file: Path, expected_bytes: int, expected_sha: str) -> dict[str
                 raise TableError(f"{file}: entries {unknown} are not arrays of schema {fmt.SCHEMA}")
             if len(set(data.files)) != len(data.files):
                 raise TableError(f"{file}: an array is stored twice")
+            expected = set(fmt.ARRAYS) if stored else set(fmt.MODEL_ARRAYS)
+            missing, extra = sorted(expected - set(data.files)), sorted(set(data.files) - expected)
+            if missing:
+                raise TableError(f"{file}: array {missing[0]!r} is missing ({'a stored' if stored else 'a mapped'} controller)")
+            if extra:
+                raise TableError(f"{file}: arrays {extra} belong to a stored controller, not to a mapped one")
             if any(info.compress_type != zipfile.ZIP_STORED for info in data.zip.infolist()):
                 raise TableError(f"{file}: compressed entries (the format stores them uncompressed)")
             return {name: np.array(data[name]) for name in data.files}
@@ -673,14 +559,27 @@ def _read_arrays(file: Path, expected_bytes: int, expected_sha: str) -> dict[str
         raise TableError(f"{file}: not a readable array archive ({type(exc).__name__}: {exc})") from None
 
 
-def load_tables(path: str | Path) -> TableSet:
+def load_tables(path: str | Path, representation: str = "laws") -> TableSet:
     """Load and validate a table set directory.
+
+    Parameters
+    ----------
+    path : path
+    representation : {"laws", "active-set"}
+        The representation the stored controllers evaluate with (both are in every set).
 
     Raises
     ------
     TableError
         Naming the file and the check that failed.
+    ValueError
+        If ``representation`` is not one of :data:`mpt.table_contract.REPRESENTATIONS`.
     """
+    from uqh_empc.runtime.active_set import ActiveSetTable
+    from uqh_empc.runtime.mapped import MappedTable
+
+    if representation not in fmt.REPRESENTATIONS:
+        raise ValueError(f"representation must be one of {fmt.REPRESENTATIONS}; got {representation!r}")
     path = Path(path)
     manifest = read_manifest(path)
     runtime = manifest["runtime"] if isinstance(manifest["runtime"], dict) else {}
@@ -688,29 +587,103 @@ def load_tables(path: str | Path) -> TableSet:
     for key, value in (("box_tolerance", box_tol), ("list_tolerance", list_tol)):
         if not isinstance(value, float) or not 0 <= value < 1e-3:
             raise TableError(f"{path / fmt.MANIFEST}: runtime.{key} must be a small non-negative float")
-    controllers: dict[tuple[str, int], ControllerTable] = {}
-    for entry in manifest["controllers"]:  # types checked by read_manifest
+    entries = manifest["controllers"]  # types checked by read_manifest
+    stored: dict[tuple[str, int], TableBase] = {}
+    for entry in entries:
+        if entry["representative"] != entry["mode"]:
+            continue
         loop, mode, name = entry["loop"], entry["mode"], entry["file"]
-        arrays = _read_arrays(path / name, entry["bytes"], entry["sha256"])
-        controllers[(loop, mode)] = ControllerTable(loop, mode, arrays, box_tol, str(path / name), list_tol)
+        arrays = _read_arrays(path / name, entry["bytes"], entry["sha256"], stored=True)
+        if representation == "laws":
+            table = ControllerTable(loop, mode, arrays, box_tol, str(path / name), list_tol, _domain(entry))
+        else:
+            table = ActiveSetTable(loop, mode, arrays, box_tol, str(path / name), _domain(entry))
+        _check_counts(path / name, entry, arrays)
+        stored[(loop, mode)] = table
+    controllers: dict[tuple[str, int], TableBase] = {}
+    for entry in entries:
+        loop, mode, name = entry["loop"], entry["mode"], entry["file"]
+        if (loop, mode) in stored:
+            controllers[(loop, mode)] = stored[(loop, mode)]
+            continue
+        spec_n = len(entry["parameter_names"]) if isinstance(entry.get("parameter_names"), list) else None
+        arrays = _read_arrays(path / name, entry["bytes"], entry["sha256"], stored=False)
+        rep = stored[(loop, entry["representative"])]
+        element = _element(entry["element"], rep.n_theta, rep.n_u)
+        if spec_n is not None and spec_n != rep.n_theta:
+            raise TableError(f"{path / name}: its parameters differ from its representative's")
+        controllers[(loop, mode)] = MappedTable(loop, mode, arrays, box_tol, str(path / name), rep, *element)
     try:
-        return TableSet(path, manifest, controllers)
+        return TableSet(path, manifest, controllers, representation)
     except ValueError as exc:
         raise TableError(f"{path / fmt.MANIFEST}: invalid configuration ({exc})") from None
 
 
+def _check_counts(file: Path, entry: dict[str, Any], arrays: dict[str, np.ndarray]) -> None:
+    """The manifest's counts that the arrays determine must be the arrays' (an edited manifest is refused)."""
+    counts = entry["counts"]
+    derived = {
+        "regions": arrays["region_offsets"].shape[0] - 1,
+        "tree_nodes": arrays["node_hp"].shape[0],
+        "depth_max": int(arrays["tree_depth"][0]),
+        "list_length_max": int(np.diff(arrays["list_offsets"]).max(initial=0)),
+        "laws": [int(x) for x in np.diff(arrays["law_offsets"])],
+    }
+    for key, value in derived.items():
+        if counts.get(key) != value:
+            raise TableError(f"{file}: the manifest's counts.{key} = {counts.get(key)!r} is not the data's {value!r}")
+
+
+def stored_evaluators(loop: str, arrays: dict[str, np.ndarray], list_tolerance: float = fmt.LIST_TOLERANCE):
+    """The evaluators of both representations of one stored controller's arrays, on normalised points.
+
+    Returns
+    -------
+    dict
+        ``{representation: f}`` with ``f(t (P, n)) -> (du0 (P, n_u), status (P,))`` (no domain mapping).
+    """
+    from uqh_empc.runtime.active_set import ActiveSetTable
+
+    tables = {
+        "laws": ControllerTable(loop, 0, arrays, 0.0, "(build)", list_tolerance),
+        "active-set": ActiveSetTable(loop, 0, arrays, 0.0, "(build)"),
+    }
+    return {name: (lambda t, table=table: table.evaluate_unit(t)[:2]) for name, table in tables.items()}
+
+
 EMBEDDED_ARRAYS = ("center", "inv_scale", "laws", "law_offsets", "tree_hp", "node_hp", "node_next", "list_offsets",
                    "list_regions", "list_masks", "hyperplanes", "region_offsets", "region_rows", "region_law")  # fmt: skip
-"""The arrays an embedded evaluator needs (``uqh-empc export-c`` writes these)."""
+"""The arrays an embedded ``laws`` evaluator needs (``uqh-empc export-c`` writes these)."""
+
+EMBEDDED_ACTIVE_SET: dict[str, int] = {
+    "center": 0, "inv_scale": 0, "tree_hp": 0, "node_hp": 4, "node_next": 4, "list_offsets": 4, "list_regions": 2,
+    "list_row_masks": 8, "set_offsets": 4, "set_rows": 1, "kkt_r": 0, "kkt_m": 0, "kkt_k": 0, "kkt_z": 0,
+}  # fmt: skip
+"""The arrays an embedded ``active-set`` evaluator needs and the bytes of an entry (0: a float of the
+storage precision): list entries are 16-bit set indices, set rows 8-bit row indices."""
+
+EMBEDDED_MAPPED = ("center", "inv_scale")
+"""The arrays a mapped controller's descriptor adds to its representative's."""
 
 
-def embedded_bytes(table: ControllerTable, precision: str = "double") -> int:
-    """Bytes of the arrays an embedded evaluator stores, with floats in ``precision`` ("double"/"float")."""
+def embedded_bytes(table: TableBase, precision: str = "double", representation: str | None = None) -> int:
+    """Bytes of the arrays an embedded evaluator stores for ``table``, with floats in ``precision``.
+
+    ``representation`` (default: the table's) selects the stored arrays counted (a stored table
+    holds both). A mapped controller counts only its own normalisation (it shares its
+    representative's tables).
+    """
     if precision not in ("double", "float"):
         raise ValueError(f"precision must be 'double' or 'float'; got {precision!r}")
+    representation = representation or table.representation
+    if representation not in fmt.REPRESENTATIONS:
+        raise ValueError(f"representation must be one of {fmt.REPRESENTATIONS}; got {representation!r}")
     size = 8 if precision == "double" else 4
+    a = table.arrays
+    if representation == "active-set" and not hasattr(table, "representative"):
+        return int(sum(a[name].size * (width or size) for name, width in EMBEDDED_ACTIVE_SET.items()))
+    names = EMBEDDED_MAPPED if hasattr(table, "representative") else EMBEDDED_ARRAYS
     total = 0
-    for name in EMBEDDED_ARRAYS:
-        a = table.arrays[name]
-        total += a.size * (size if a.dtype.kind == "f" else 4)  # indices int32, masks uint32
+    for name in names:
+        total += a[name].size * (size if a[name].dtype.kind == "f" else 4)  # indices int32, masks uint32
     return int(total)
