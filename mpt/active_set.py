@@ -90,7 +90,7 @@ def active_set_arrays(
     n_out : int
         The leading decisions that form the first move.
     tolerance : float
-        The certificate's slack relative to the residuals' scale over the box.
+        The certificate's slack relative to each row's residual scale over the box.
 
     Returns
     -------
@@ -154,6 +154,7 @@ def active_set_arrays(
         "kkt_m": data["kkt_m"],
         "kkt_k": data["kkt_k"],
         "kkt_z": data["kkt_z"],
-        "kkt_tolerance": np.array([tolerance * data["scale"]]),
+        "kkt_scale": data["kkt_scale"],
+        "kkt_tolerance": np.array([tolerance]),
     }
     return {name: np.ascontiguousarray(arrays[name], dtype=np.dtype(dtype)) for name, (dtype, _) in ACTIVE_SET_ARRAYS.items()}

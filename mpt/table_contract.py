@@ -27,11 +27,15 @@ same contract:
     Candidates are optimal active sets. For active set ``A`` the first move follows from one
     small KKT solve (the scaled data of :func:`kkt_data`): ``r = R [t; 1]``,
     ``M_AA lambda = -r_A`` (an LDL' factorisation, no square root), ``s = r + M_{:,A} lambda``;
-    ``A`` is *certified* at ``t`` when every ``lambda_j >= -tol`` and every ``s_i >= -tol`` over
-    the list's rows ``U`` (``list_row_masks``: the union of its candidates' active sets): the KKT
+    ``A`` is *certified* at ``t`` when every ``lambda_j >= -tol rho_j`` and every
+    ``s_i >= -tol rho_i`` over the list's rows ``U`` (``rho_i``, ``kkt_scale``: the largest
+    ``|r_i|`` over the box, the scale of row ``i``'s values and of their rounding errors) (``list_row_masks``: the union of its candidates' active sets): the KKT
     conditions of the QP restricted to ``U``, whose optimum is the QP's wherever the QP's optimal
     active set is one of the candidates (a row never active stays inactive when it is dropped,
-    and the optimum of a strictly convex QP is unique). The first certified
+    and the optimum of a strictly convex QP is unique). The representation is evaluated in double
+    whatever the build's precision: an active set's Gram block can be nearly singular (nearly
+    parallel soft rows of successive prediction steps; condition numbers to 1e11 in the seed set),
+    which float arithmetic cannot certify. The first certified
     candidate wins; when none is certified the evaluation returns :data:`UNCERTIFIED` (the
     build proves this cannot happen in the box), never a move. A resolved leaf's move is
     certified by the build instead (its active set's law is the first move law on the whole
@@ -87,8 +91,12 @@ BOX_TOLERANCE = 1e-9
 LIST_TOLERANCE = 1e-9
 """Default slack of a list region's rows (laws), in normalised units."""
 KKT_TOLERANCE = 1e-9
-"""Default slack of the KKT certificate (active-set), relative to the scale of the scaled residuals
-``R`` over the box (``kkt_data``'s ``scale``)."""
+"""Default slack of the KKT certificate (active-set), relative to each row's residual scale over the
+box (``kkt_scale``)."""
+KKT_SCALE_FLOOR = 1e-3
+"""A row's residual scale is at least this fraction of the largest row's: a row whose residual is
+identically zero (a bound the unconstrained optimum meets exactly, such as ``eps >= 0``) still gets
+a slack for the rounding of its multiplier terms."""
 OK = 0
 """Status of an evaluation that found its move."""
 
@@ -121,14 +129,15 @@ ACTIVE_SET_ARRAYS: dict[str, tuple[str, int]] = {
     "kkt_m": ("<f8", 2),
     "kkt_k": ("<f8", 2),
     "kkt_z": ("<f8", 2),
+    "kkt_scale": ("<f8", 1),
     "kkt_tolerance": ("<f8", 1),
 }
 """The ``active-set`` representation's arrays beside the tree: region ``r``'s candidate active sets
 are sets ``region_sets[r]:region_sets[r + 1]`` (one, its optimal active set, unless its rows are
 linearly dependent: then every basis of them, each certifying a part of the region); set ``s``
 holds rows ``set_rows[set_offsets[s]:set_offsets[s + 1]]`` (ascending); list ``g``'s row mask
-(bit ``i``: row ``i``) is the union of its regions' sets; ``kkt_*`` are :func:`kkt_data`'s (with
-the certificate's absolute slack)."""
+(bit ``i``: row ``i``) is the union of its regions' sets; ``kkt_r``, ``kkt_m``, ``kkt_k``, ``kkt_z`` and
+``kkt_scale`` are :func:`kkt_data`'s, ``kkt_tolerance`` the certificate's relative slack."""
 REPRESENTATION_ARRAYS = {"laws": LAWS_ARRAYS, "active-set": ACTIVE_SET_ARRAYS}
 """The arrays each representation adds to :data:`TREE_ARRAYS`."""
 UNCERTIFIED = 5
@@ -363,8 +372,9 @@ def kkt_data(H: np.ndarray, f: np.ndarray, F: np.ndarray, G: np.ndarray, w: np.n
     -------
     dict
         ``kkt_r`` (m, n + 1), ``kkt_m`` (m, m), ``kkt_k`` (n_out, m), ``kkt_z`` (n_out, n + 1),
-        and ``scale``: ``max_i sum_j |kkt_r[i, j]|``, the largest residual over the box (the
-        unit of the certificate's tolerance).
+        and ``kkt_scale`` (m,): ``sum_j |kkt_r[i, j]|``, the largest ``|r_i|`` over the box (the
+        unit of row ``i``'s slack in the certificate), at least :data:`KKT_SCALE_FLOOR` of the
+        largest.
     """
     Hinv = np.linalg.inv(H)
     Hinv = 0.5 * (Hinv + Hinv.T)
@@ -380,8 +390,12 @@ def kkt_data(H: np.ndarray, f: np.ndarray, F: np.ndarray, G: np.ndarray, w: np.n
     K = (Hinv @ G.T)[:n_out] / nu[None, :]
     return {
         "kkt_r": np.ascontiguousarray(Rs), "kkt_m": np.ascontiguousarray(Ms), "kkt_k": np.ascontiguousarray(K),
-        "kkt_z": np.ascontiguousarray(Zu[:n_out]), "scale": float(np.max(np.abs(Rs).sum(axis=1))) if Rs.size else 1.0,
+        "kkt_z": np.ascontiguousarray(Zu[:n_out]), "kkt_scale": _floored(np.abs(Rs).sum(axis=1)),
     }  # fmt: skip
+
+
+def _floored(scale: np.ndarray) -> np.ndarray:
+    return np.maximum(scale, KKT_SCALE_FLOOR * float(scale.max(initial=0.0))) if scale.size else scale
 
 
 def _mask_rows(mask: int, m: int) -> list[int]:
@@ -446,9 +460,10 @@ def _set_rows(arrays: dict[str, np.ndarray], s: int) -> list[int]:
 
 def _certified(arrays: dict[str, np.ndarray], rows: list[int], lam: list[float], r: list[float], tol: float,
                checked: list[int], counter: OpCount | None) -> bool:
-    for value in lam:  # dual feasibility first: the cheap test
-        _count(counter, 1)
-        if not value >= -tol:
+    scale = arrays["kkt_scale"]
+    for q, value in zip(rows, lam):  # dual feasibility first: the cheap test
+        _count(counter, 2)
+        if not value >= -(tol * float(scale[q])):
             return False
     M = arrays["kkt_m"]
     active = set(rows)
@@ -458,8 +473,8 @@ def _certified(arrays: dict[str, np.ndarray], rows: list[int], lam: list[float],
         s = r[i]
         for j, q in enumerate(rows):
             s += float(M[i, q]) * lam[j]
-        _count(counter, 2 * len(rows) + 1)
-        if not s >= -tol:
+        _count(counter, 2 * len(rows) + 2)
+        if not s >= -(tol * float(scale[i])):
             return False
     return True
 
@@ -491,7 +506,7 @@ def evaluate_active_set(arrays: dict[str, np.ndarray], t: np.ndarray, tolerance:
         ``kkt_m``, ``kkt_k``, ``kkt_z``.
     t : (n,) ndarray
     tolerance : float
-        The certificate's slack (absolute, in the scaled units of :func:`kkt_data`).
+        The certificate's slack relative to each row's scale (``kkt_scale``).
     counter : OpCount, optional
 
     Returns
@@ -595,7 +610,7 @@ def leaf_bounds(arrays: dict[str, np.ndarray], representation: str, n_elements: 
             ks = sizes[sets]
             u = bin(int(arrays["list_row_masks"][g])).count("1")
             cost += 2 * n * u
-            cost += int(sum(_kkt_solve_ops(int(kk)) + int(kk) + (u - int(kk)) * (2 * int(kk) + 1) for kk in ks))
+            cost += int(sum(_kkt_solve_ops(int(kk)) + 2 * int(kk) + (u - int(kk)) * (2 * int(kk) + 2) for kk in ks))
             cost += move + n_u * 2 * int(ks.max())
         bound[k] = cost
     return bound

@@ -630,7 +630,35 @@ static int32_t uqh_empc_locate(const uqh_empc_controller *c, const uqh_empc_real
     return UQH_EMPC_BAD; /* an invalid code */
 }
 
-/* ---- the active-set representation (mpt.table_contract.evaluate_active_set) ------------ */
+/* ---- the active-set representation (mpt.table_contract.evaluate_active_set), in double -- */
+
+#ifdef UQH_EMPC_USE_FLOAT
+/* The tree walk in double (the float build's own walk computes in float). */
+static int32_t uqh_empc_walk_double(const uqh_empc_controller *c, const double *t)
+{
+    const int32_t n = c->n_theta;
+    int32_t k = 0, d, h = c->node_hp[0], next, i;
+    for (d = c->tree_depth; d > 0 && h >= 0; --d) {
+        const uqh_empc_store *a;
+        double s;
+        next = c->node_next[k];
+        if ((uint32_t)h >= (uint32_t)c->n_tree_hp || (uint32_t)next >= (uint32_t)c->n_nodes - 1u || next <= k) {
+            return UQH_EMPC_BAD;
+        }
+        a = c->tree_hp + (size_t)h * (size_t)(n + 1);
+        s = (double)a[0] * t[0];
+        for (i = 1; i < n; ++i) {
+            s += (double)a[i] * t[i];
+        }
+        k = s <= (double)a[n] ? next : next + 1;
+        h = c->node_hp[k];
+    }
+    return h < 0 ? k : UQH_EMPC_BAD;
+}
+#define UQH_EMPC_WALK_DOUBLE uqh_empc_walk_double
+#else
+#define UQH_EMPC_WALK_DOUBLE uqh_empc_walk
+#endif
 
 /* The rows of active set s (a valid index): *rows and their count, 0 for an invalid span or row. */
 static int uqh_empc_set(const uqh_empc_controller *c, int32_t s, const uint8_t **rows, int32_t *k)
@@ -650,36 +678,47 @@ static int uqh_empc_set(const uqh_empc_controller *c, int32_t s, const uint8_t *
     return 1;
 }
 
-/* r_i = R_i . [t; 1] of row i. */
-static uqh_empc_real uqh_empc_residual(const uqh_empc_controller *c, int32_t i, const uqh_empc_real *t)
+/* sum_{i<n} a[i] * t[i] left to right, in double (the active-set representation's dot product). */
+static double uqh_empc_dot_double(const double *a, const double *t, int32_t n)
 {
-    const uqh_empc_store *a = c->kkt_r + (size_t)i * (size_t)(c->n_theta + 1);
-    return uqh_empc_dot(a, t, c->n_theta) + (uqh_empc_real)a[c->n_theta];
+    double s = a[0] * t[0];
+    int32_t i;
+    for (i = 1; i < n; ++i) {
+        s += a[i] * t[i];
+    }
+    return s;
+}
+
+/* r_i = R_i . [t; 1] of row i. */
+static double uqh_empc_residual(const uqh_empc_controller *c, int32_t i, const double *t)
+{
+    const double *a = c->kkt_r + (size_t)i * (size_t)(c->n_theta + 1);
+    return uqh_empc_dot_double(a, t, c->n_theta) + a[c->n_theta];
 }
 
 /* lambda with M_AA lambda = -r_A by LDL' (no square root), in the contract's order of operations:
  * 1, or 0 for a pivot that is not positive (dependent rows: the candidate fails). */
-static int uqh_empc_kkt_solve(const uqh_empc_controller *c, const uint8_t *rows, int32_t k, const uqh_empc_real *r,
-                              uqh_empc_real *lam)
+static int uqh_empc_kkt_solve(const uqh_empc_controller *c, const uint8_t *rows, int32_t k, const double *r,
+                              double *lam)
 {
-    uqh_empc_real L[UQH_EMPC_MAX_ACTIVE][UQH_EMPC_MAX_ACTIVE], d[UQH_EMPC_MAX_ACTIVE], v[UQH_EMPC_MAX_ACTIVE];
-    uqh_empc_real y[UQH_EMPC_MAX_ACTIVE];
+    double L[UQH_EMPC_MAX_ACTIVE][UQH_EMPC_MAX_ACTIVE], d[UQH_EMPC_MAX_ACTIVE], v[UQH_EMPC_MAX_ACTIVE];
+    double y[UQH_EMPC_MAX_ACTIVE];
     const size_t m = (size_t)c->n_rows;
     int32_t i, j, q;
     for (j = 0; j < k; ++j) {
-        uqh_empc_real dj = (uqh_empc_real)c->kkt_m[(size_t)rows[j] * m + rows[j]];
+        double dj = c->kkt_m[(size_t)rows[j] * m + rows[j]];
         for (q = 0; q < j; ++q) {
             v[q] = L[j][q] * d[q];
         }
         for (q = 0; q < j; ++q) {
             dj -= L[j][q] * v[q];
         }
-        if (!(dj > (uqh_empc_real)0)) {
+        if (!(dj > (double)0)) {
             return 0;
         }
         d[j] = dj;
         for (i = j + 1; i < k; ++i) {
-            uqh_empc_real x = (uqh_empc_real)c->kkt_m[(size_t)rows[i] * m + rows[j]];
+            double x = c->kkt_m[(size_t)rows[i] * m + rows[j]];
             for (q = 0; q < j; ++q) {
                 x -= L[i][q] * v[q];
             }
@@ -687,14 +726,14 @@ static int uqh_empc_kkt_solve(const uqh_empc_controller *c, const uint8_t *rows,
         }
     }
     for (i = 0; i < k; ++i) { /* L y = -r_A */
-        uqh_empc_real x = -r[rows[i]];
+        double x = -r[rows[i]];
         for (q = 0; q < i; ++q) {
             x -= L[i][q] * y[q];
         }
         y[i] = x;
     }
     for (i = k - 1; i >= 0; --i) { /* D L' lambda = y */
-        uqh_empc_real x = y[i] / d[i];
+        double x = y[i] / d[i];
         for (q = i + 1; q < k; ++q) {
             x -= L[q][i] * lam[q];
         }
@@ -704,27 +743,27 @@ static int uqh_empc_kkt_solve(const uqh_empc_controller *c, const uint8_t *rows,
 }
 
 /* Whether the multipliers and the slacks of the rows of mask (other than the set's) are all at
- * least -kkt_tol: the KKT conditions of the QP restricted to the list's rows. */
-static int uqh_empc_certified(const uqh_empc_controller *c, const uint8_t *rows, int32_t k, const uqh_empc_real *lam,
-                              const uqh_empc_real *r, uint64_t mask)
+ * least -kkt_tol * kkt_scale[row]: the KKT conditions of the QP restricted to the list's rows. */
+static int uqh_empc_certified(const uqh_empc_controller *c, const uint8_t *rows, int32_t k, const double *lam,
+                              const double *r, uint64_t mask)
 {
-    const uqh_empc_real tol = -c->kkt_tol;
+    const double tol = c->kkt_tol;
     const size_t m = (size_t)c->n_rows;
     int32_t j, i;
     for (j = 0; j < k; ++j) {
-        if (!(lam[j] >= tol)) {
+        if (!(lam[j] >= -(tol * c->kkt_scale[rows[j]]))) {
             return 0;
         }
         mask &= ~((uint64_t)1 << rows[j]);
     }
     for (i = 0; mask != 0 && i < c->n_rows; ++i, mask >>= 1) {
         if (mask & 1u) {
-            uqh_empc_real x = r[i];
-            const uqh_empc_store *row = c->kkt_m + (size_t)i * m;
+            double x = r[i];
+            const double *row = c->kkt_m + (size_t)i * m;
             for (j = 0; j < k; ++j) {
-                x += (uqh_empc_real)row[rows[j]] * lam[j];
+                x += row[rows[j]] * lam[j];
             }
-            if (!(x >= tol)) {
+            if (!(x >= -(tol * c->kkt_scale[i]))) {
                 return 0;
             }
         }
@@ -733,16 +772,16 @@ static int uqh_empc_certified(const uqh_empc_controller *c, const uint8_t *rows,
 }
 
 /* du0 = Z [t; 1] - K_(:,A) lambda. */
-static void uqh_empc_kkt_move(const uqh_empc_controller *c, const uint8_t *rows, int32_t k, const uqh_empc_real *lam,
-                              const uqh_empc_real *t, uqh_empc_real *out)
+static void uqh_empc_kkt_move(const uqh_empc_controller *c, const uint8_t *rows, int32_t k, const double *lam,
+                              const double *t, double *out)
 {
     int32_t j, q;
     for (j = 0; j < c->n_u; ++j) {
-        const uqh_empc_store *z = c->kkt_z + (size_t)j * (size_t)(c->n_theta + 1);
-        const uqh_empc_store *kr = c->kkt_k + (size_t)j * (size_t)c->n_rows;
-        uqh_empc_real x = uqh_empc_dot(z, t, c->n_theta) + (uqh_empc_real)z[c->n_theta];
+        const double *z = c->kkt_z + (size_t)j * (size_t)(c->n_theta + 1);
+        const double *kr = c->kkt_k + (size_t)j * (size_t)c->n_rows;
+        double x = uqh_empc_dot_double(z, t, c->n_theta) + z[c->n_theta];
         for (q = 0; q < k; ++q) {
-            x -= (uqh_empc_real)kr[rows[q]] * lam[q];
+            x -= kr[rows[q]] * lam[q];
         }
         out[j] = x;
     }
@@ -750,13 +789,13 @@ static void uqh_empc_kkt_move(const uqh_empc_controller *c, const uint8_t *rows,
 
 /* The active-set evaluation at the normalised point t: the set (>= 0) and its move in out, or
  * -UQH_EMPC_STATUS_UNCERTIFIED, or UQH_EMPC_BAD. */
-static int32_t uqh_empc_kkt(const uqh_empc_controller *c, const uqh_empc_real *t, uqh_empc_real *out)
+static int32_t uqh_empc_kkt(const uqh_empc_controller *c, const double *t, double *out)
 {
-    uqh_empc_real r[UQH_EMPC_MAX_ROWS], lam[UQH_EMPC_MAX_ACTIVE];
+    double r[UQH_EMPC_MAX_ROWS], lam[UQH_EMPC_MAX_ACTIVE];
     const uint8_t *rows;
     int32_t k, h, next, lo, hi, e, i, g;
     uint64_t mask;
-    const int32_t leaf = uqh_empc_walk(c, t);
+    const int32_t leaf = UQH_EMPC_WALK_DOUBLE(c, t);
     if (leaf < 0) {
         return leaf;
     }
@@ -961,6 +1000,21 @@ static int32_t uqh_empc_prepare(const uqh_empc_controller *c, const uqh_empc_rea
     return r < 0 ? r : uqh_empc_into_stored(c, t, t_stored, stored, element);
 }
 
+/* uqh_empc_kkt at the point t of the compute precision (converted exactly to double). */
+static int32_t uqh_empc_kkt_at(const uqh_empc_controller *s, const uqh_empc_real *t, uqh_empc_real *out)
+{
+    double td[UQH_EMPC_MAX_THETA], od[UQH_EMPC_MAX_OUTPUTS];
+    int32_t i, r;
+    for (i = 0; i < s->n_theta; ++i) {
+        td[i] = (double)t[i];
+    }
+    r = uqh_empc_kkt(s, td, od);
+    for (i = 0; r >= 0 && i < s->n_u; ++i) {
+        out[i] = (uqh_empc_real)od[i];
+    }
+    return r;
+}
+
 int uqh_empc_region(const uqh_empc_controller *c, const uqh_empc_real *theta)
 {
     uqh_empc_real t[UQH_EMPC_MAX_THETA], out[UQH_EMPC_MAX_OUTPUTS];
@@ -970,7 +1024,7 @@ int uqh_empc_region(const uqh_empc_controller *c, const uqh_empc_real *theta)
     if (r < 0) {
         return (int)r;
     }
-    return (int)(s->representation == UQH_EMPC_REP_LAWS ? uqh_empc_locate(s, t) : uqh_empc_kkt(s, t, out));
+    return (int)(s->representation == UQH_EMPC_REP_LAWS ? uqh_empc_locate(s, t) : uqh_empc_kkt_at(s, t, out));
 }
 
 int uqh_empc_evaluate(const uqh_empc_controller *c, const uqh_empc_real *theta, uqh_empc_real *du0,
@@ -1012,7 +1066,7 @@ int uqh_empc_evaluate(const uqh_empc_controller *c, const uqh_empc_real *theta, 
             radix *= count;
         }
     } else {
-        r = uqh_empc_kkt(s, t, out);
+        r = uqh_empc_kkt_at(s, t, out);
         if (r < 0) {
             return (int)r;
         }
@@ -1125,7 +1179,7 @@ static int uqh_empc_element_ok(const uqh_empc_element *g, int32_t n, int32_t n_u
 static int uqh_empc_check_domain(const uqh_empc_controller *c)
 {
     int32_t e, i, j;
-    for (e = 0; e < c->n_elements; ++e) {
+    for (e = 0; c->n_elements > 1 && e < c->n_elements; ++e) { /* 0 or 1: the whole box, no elements */
         if (!uqh_empc_element_ok(c->elements + e, c->n_theta, c->n_u)) {
             return 0;
         }

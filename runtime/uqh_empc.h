@@ -54,8 +54,12 @@ extern "C" {
 
 /* 6.0: the active-set representation and symmetry (table-format schema 4). A descriptor's
  * representation is UQH_EMPC_REP_LAWS (5.4's fields) or UQH_EMPC_REP_ACTIVE_SET (the tree and
- * its lists name active sets, list_sets; one KKT solve per candidate, certified by the signs of
- * its multipliers and slacks; none certified: UQH_EMPC_STATUS_UNCERTIFIED, no move). A stored
+ * its lists name regions, each with its candidate active sets; one KKT solve per candidate,
+ * certified by the signs of its multipliers and slacks; none certified:
+ * UQH_EMPC_STATUS_UNCERTIFIED, no move). The active-set representation computes in double in
+ * every build (its KKT data are double arrays; an active set's Gram block can be nearly singular,
+ * which float arithmetic cannot certify): its normalisation, tree walk and KKT solves; the input
+ * and the move stay in uqh_empc_real. A stored
  * descriptor may hold a fundamental domain of its stabiliser (elements, keys): the evaluation maps
  * t into it first and the move back. A mapped descriptor (representative != NULL) holds only its
  * box and normalisation and evaluates its representative's tables through its image map. The law
@@ -228,16 +232,17 @@ typedef struct uqh_empc_controller {
     int32_t n_rows;                    /* active-set: constraint rows m, 1..UQH_EMPC_MAX_ROWS */
     int32_t n_sets;                    /* active-set: candidate active sets, n_regions..INT32_MAX - 1 */
     int32_t len_set_rows;              /* set_rows: set_offsets[n_sets] */
-    uqh_empc_real kkt_tol;             /* the certificate's slack on multipliers and slacks (>= 0) */
+    double kkt_tol;                    /* the certificate's slack, relative to each row's kkt_scale (>= 0) */
     const int32_t *region_sets;        /* [n_regions + 1] region r's sets: [region_sets[r], region_sets[r+1]) */
     const int32_t *set_offsets;        /* [n_sets + 1] set s: set_rows[set_offsets[s] .. [s+1]) */
     const uint8_t *set_rows;           /* [len_set_rows] each set's rows, increasing, < n_rows */
     const uint16_t *list_regions16;    /* [len_list_regions] the lists' regions (at most 65535), in check order */
     const uint64_t *list_row_masks;    /* [n_lists] rows a list's certificate checks (bit i: row i) */
-    const uqh_empc_store *kkt_r;       /* [n_rows][n_theta + 1] residuals r = R [t; 1] (scaled) */
-    const uqh_empc_store *kkt_m;       /* [n_rows][n_rows] the unit-diagonal dual Gram matrix */
-    const uqh_empc_store *kkt_k;       /* [n_u][n_rows] du0 = Z [t; 1] - K_(:,A) lambda */
-    const uqh_empc_store *kkt_z;       /* [n_u][n_theta + 1] */
+    const double *kkt_r;       /* [n_rows][n_theta + 1] residuals r = R [t; 1] (scaled) */
+    const double *kkt_m;       /* [n_rows][n_rows] the unit-diagonal dual Gram matrix */
+    const double *kkt_k;       /* [n_u][n_rows] du0 = Z [t; 1] - K_(:,A) lambda */
+    const double *kkt_z;       /* [n_u][n_theta + 1] */
+    const double *kkt_scale;   /* [n_rows] row i's largest |r_i| over the box: its slack kkt_tol * scale */
     /* 6.0: symmetry. A stored table of a fundamental domain: n_elements (1..UQH_EMPC_MAX_ELEMENTS,
      * the identity first; 0 or 1: the whole box) and the key coordinates compared lexicographically
      * (mpt.table_contract.canonical_element). A mapped controller: representative != NULL (a stored

@@ -41,6 +41,8 @@ MAX_OUTPUTS = 4
 """Default ``UQH_EMPC_MAX_OUTPUTS``."""
 MAX_RATE_CELLS = 8
 """Default ``UQH_EMPC_MAX_RATE_CELLS``."""
+MAX_ELEMENTS = 16
+"""Default ``UQH_EMPC_MAX_ELEMENTS``."""
 
 GOLDEN_PER_CONTROLLER = 48
 """In-box golden vectors per controller (plus one outside the box)."""
@@ -219,9 +221,13 @@ def law_scale(table: ControllerTable) -> np.ndarray:
     -------
     (n_u,) ndarray
     """
+    if hasattr(table, "representative"):  # the representative's, output by output through the image map
+        return law_scale(table.representative)[table.u_perm[0]]
     a = table.arrays
     off = a["law_offsets"]
-    return np.array([np.abs(a["laws"][off[j] : off[j + 1]]).sum(axis=1).max() for j in range(table.n_u)])
+    scale = np.array([np.abs(a["laws"][off[j] : off[j + 1]]).sum(axis=1).max() for j in range(table.n_u)])
+    d = table.domain  # a stored domain's elements permute the outputs
+    return np.max(scale[d.u_perm], axis=0)
 
 
 def _storage_guard(symbol: str, precision: str) -> str:
@@ -252,33 +258,66 @@ def resolved_bytes(table: ControllerTable) -> int:
     return 4 * (int(table.arrays["list_regions"].size) + 1 + int(table.entry_rows().sum()))
 
 
-def _controller_files(table_set: TableSet, table: ControllerTable, precision: str,
-                      layout: str) -> tuple[str, str, ControllerExport]:  # fmt: skip
-    a = dict(table.arrays)
-    a["tree_axis"] = table.tree_axes()
-    resolved = layout == "fast"
-    if resolved:
-        a["list_row_offsets"], a["list_rows"] = table.entry_row_refs()
+_ARRAY_TYPES = {"float": "uqh_empc_store", "double": "double", "int32": "int32_t", "uint32": "uint32_t", "uint16": "uint16_t",
+                "uint8": "uint8_t", "uint64": "uint64_t"}  # fmt: skip
+_ACTIVE_SET_ARRAYS = (
+    ("center", "float"), ("inv_scale", "float"), ("theta_lo", "float"), ("theta_hi", "float"), ("tree_hp", "float"),
+    ("tree_axis", "int32"), ("node_hp", "int32"), ("node_next", "int32"), ("list_offsets", "int32"),
+    ("region_sets", "int32"), ("set_offsets", "int32"), ("set_rows", "uint8"), ("list_regions16", "uint16"),
+    ("list_row_masks", "uint64"), ("kkt_r", "double"), ("kkt_m", "double"), ("kkt_k", "double"), ("kkt_z", "double"),
+    ("kkt_scale", "double"),
+)  # fmt: skip
+"""The arrays of an active-set descriptor and their C types (the KKT data in double in every build:
+the representation computes in double, ``runtime/uqh_empc.h``)."""
+
+
+def _c_array(sym: str, name: str, kind: str, values: np.ndarray, precision: str, width: int) -> str:
+    if kind in ("float", "double"):
+        text = _floats(values, precision if kind == "float" else "double", width if values.ndim == 2 else 4)
+    elif kind in ("uint32", "uint64"):
+        text = _ints(values, suffix="u" if kind == "uint32" else "ull", per_line=8)
+    else:
+        text = _ints(values)
+    return f"static const {_ARRAY_TYPES[kind]} {sym}_{name}[{max(values.size, 1)}] = {{\n{text}\n}};\n\n"
+
+
+def _element_init(perm, sign, u_perm, u_sign) -> str:
+    def row(values, size):
+        values = [int(v) for v in values] + [0] * (size - len(values))
+        return "{" + ", ".join(map(str, values)) + "}"
+
+    return f"{{{row(perm, MAX_THETA)}, {row(sign, MAX_THETA)}, {row(u_perm, MAX_OUTPUTS)}, {row(u_sign, MAX_OUTPUTS)}}}"
+
+
+def _descriptor(sym: str, values: dict[str, str]) -> str:
+    """The positional initializer of ``uqh_empc_controller`` (every field in the struct's order: the
+    ctypes mirror :class:`uqh_empc.runtime.native._Controller` of the header, checked by a test)."""
+    from uqh_empc.runtime.native import _Controller
+
+    lines = []
+    for name, ctype in _Controller._fields_:
+        if name in values:
+            value = values[name]
+        elif name in ("law_offsets", "keys"):
+            value = "{0}"
+        elif name == "image":
+            value = _element_init([], [], [], [])
+        elif ctype.__name__ == "c_void_p":
+            value = "NULL"
+        elif ctype.__name__ == "c_double":
+            value = "(uqh_empc_real)0"
+        else:
+            value = "0"
+        lines.append(f"    {value}, /* {name} */")
+    lines[-1] = lines[-1].replace(", /*", " /*", 1)
+    return f"const uqh_empc_controller {sym} = {{\n" + "\n".join(lines) + "\n};\n"
+
+
+def _header(table_set: TableSet, table, precision: str, layout: str, macros: dict[str, int], extra: str = "") -> str:
     loop, mode = table.loop, table.mode
     sym = c_name(loop, mode)
     macro = sym.upper()
     n, u = table.n_theta, table.n_u
-    w = n + 1
-    for name in ("laws", "tree_hp", "hyperplanes", "list_regions", "region_rows", "region_law", *RESOLVED_ARRAYS):
-        if name in a and a[name].size > _INT32_MAX:
-            raise ExportError(f"{loop}-{mode}: {name} has too many entries for int32 indices")
-    # the runtime's law index is int64_t (uqh_empc_evaluate); its descriptor check refuses a larger product
-    counts = np.diff(a["law_offsets"])
-    if int(np.prod(counts.astype(object))) > _INT64_MAX:
-        raise ExportError(f"{loop}-{mode}: the law index (product of the law counts) does not fit int64")
-    dims = descriptor_dims(table, a["list_rows"].size if resolved else 0)
-    worst = worst_case_tests(table)
-    # the evaluator's arrays (embedded_bytes), the box theta_lo, theta_hi (for uqh_empc_clip), the
-    # axis marks and in the fast layout the resolved list rows
-    extra = 4 * (a["tree_axis"].size + (a["list_row_offsets"].size + a["list_rows"].size if resolved else 0))
-    bytes_d = embedded_bytes(table, "double") + 2 * n * 8 + extra
-    bytes_f = embedded_bytes(table, "float") + 2 * n * 4 + extra
-
     header = _banner(f"{sym}.h - the {loop} controller of mode {mode}.", table_set, precision, layout)
     header += f"#ifndef {macro}_H\n#define {macro}_H\n\n#include \"uqh_empc.h\"\n\n"
     header += _storage_guard(sym, precision)
@@ -289,44 +328,157 @@ def _controller_files(table_set: TableSet, table: ControllerTable, precision: st
         "#ifdef __cplusplus\nextern \"C\" {\n#endif\n\n"
         f"#define {macro}_N_THETA {n}\n"
         f"#define {macro}_N_U {u}\n"
-        f"#define {macro}_N_NODES {dims['n_nodes']}\n"
-        f"#define {macro}_N_REGIONS {dims['n_regions']}\n"
-        "/* worst-case number of half-plane tests of one evaluation (the largest leaf depth plus,\n"
-        " * for a list leaf, the rows its list tests (list masks); a pass 2, in a numerical gap between\n"
-        " * regions, tests the list's rows once more: uqh_empc_worst_case_tests) */\n"
-        f"#define {macro}_WORST_CASE_TESTS {worst}\n"
-        f"#define {macro}_BYTES_DOUBLE {bytes_d}\n"
-        f"#define {macro}_BYTES_FLOAT {bytes_f}\n\n"
-        f"extern const uqh_empc_controller {sym};\n\n"
+        + extra
+        + "".join(f"#define {macro}_{k} {v}\n" for k, v in macros.items())
+        + f"\nextern const uqh_empc_controller {sym};\n\n"
         "#ifdef __cplusplus\n}\n#endif\n\n"
         f"#endif /* {macro}_H */\n"
     )
+    return header
 
-    body = _banner(f"{sym}.c - the {loop} controller of mode {mode}.", table_set, precision, layout)
-    body += f'#include "{sym}.h"\n\n'
+
+def _domain_fields(sym: str, table, body: list[str]) -> dict[str, str]:
+    """The symmetry fields of a stored descriptor (its fundamental domain's elements and keys)."""
+    d = table.domain
+    if d.order <= 1:
+        return {"n_elements": "1"}
+    if d.order > MAX_ELEMENTS:
+        raise ExportError(f"{table.loop}-{table.mode}: a stabiliser of {d.order} elements exceeds {MAX_ELEMENTS}")
+    items = ",\n    ".join(_element_init(d.theta_perm[e], d.theta_sign[e], d.u_perm[e], d.u_sign[e]) for e in range(d.order))
+    body.append(f"static const uqh_empc_element {sym}_elements[{d.order}] = {{\n    {items}\n}};\n\n")
+    keys = list(d.keys) + [0] * (MAX_THETA - len(d.keys))
+    return {"n_elements": str(d.order), "n_keys": str(len(d.keys)), "keys": "{" + ", ".join(map(str, keys)) + "}",
+            "elements": f"{sym}_elements"}  # fmt: skip
+
+
+def _controller_files(table_set: TableSet, table, precision: str, layout: str) -> tuple[str, str, ControllerExport]:
+    if hasattr(table, "representative"):
+        return _mapped_files(table_set, table, precision, layout)
+    if table.representation == "active-set":
+        return _active_set_files(table_set, table, precision, layout)
+    return _laws_files(table_set, table, precision, layout)
+
+
+def _mapped_files(table_set: TableSet, table, precision: str, layout: str) -> tuple[str, str, ControllerExport]:
+    """A mapped controller: its box and normalisation, its representative and its image map."""
+    loop, mode = table.loop, table.mode
+    sym = c_name(loop, mode)
+    rep = c_name(table.representative.loop, table.representative.mode)
+    n, u = table.n_theta, table.n_u
+    bytes_d, bytes_f = 4 * n * 8 + 40, 4 * n * 4 + 40
+    macros = {"BYTES_DOUBLE": bytes_d, "BYTES_FLOAT": bytes_f}
+    extra = f"/* the image of {rep}: its tables serve this controller (theta and du0 mapped exactly) */\n"
+    header = _header(table_set, table, precision, layout, macros, extra)
+    body = [_banner(f"{sym}.c - the {loop} controller of mode {mode}.", table_set, precision, layout),
+            f'#include "{sym}.h"\n#include "{rep}.h"\n\n']  # fmt: skip
+    for name in ("center", "inv_scale", "theta_lo", "theta_hi"):
+        body.append(_c_array(sym, name, "float", table.arrays[name], precision, 4))
+    values = {
+        "n_theta": str(n), "n_u": str(u), "len_center": str(n), "box_tol": _real(table.box_tolerance),
+        **{name: f"{sym}_{name}" for name in ("center", "inv_scale", "theta_lo", "theta_hi")},
+        "representation": str(fmt.REPRESENTATIONS.index(table.representation)), "representative": f"&{rep}",
+        "image": _element_init(table.theta_perm[0], table.theta_sign[0], table.u_perm[0], table.u_sign[0]),
+    }  # fmt: skip
+    body.append(_descriptor(sym, values))
+    worst = worst_case_tests(table.representative) if table.representation == "laws" else 0
+    return header, "".join(body), ControllerExport(loop, mode, sym, n, u, 0, 0, worst, bytes_d, bytes_f)
+
+
+def _active_set_files(table_set: TableSet, table, precision: str, layout: str) -> tuple[str, str, ControllerExport]:
+    """A stored active-set controller: the tree, its lists of regions, the regions' sets, the KKT data."""
+    a = dict(table.arrays)
+    a["tree_axis"] = table.tree_axes()
+    a["list_regions16"] = a["list_regions"]
+    loop, mode = table.loop, table.mode
+    sym = c_name(loop, mode)
+    n, u = table.n_theta, table.n_u
+    n_regions = a["region_sets"].shape[0] - 1
+    if n_regions > 65535:
+        raise ExportError(f"{loop}-{mode}: {n_regions} regions exceed the 16-bit list entries of an active-set table")
+    body = [_banner(f"{sym}.c - the {loop} controller of mode {mode} (active-set).", table_set, precision, layout),
+            f'#include "{sym}.h"\n\n']  # fmt: skip
+    total = {"double": 0, "float": 0}
+    for name, kind in _ACTIVE_SET_ARRAYS:
+        body.append(_c_array(sym, name, kind, a[name], precision, n + 1 if name in ("tree_hp", "kkt_r", "kkt_z") else 8))
+        for p, size in (("double", 8), ("float", 4)):
+            width = {"float": size, "double": 8, "int32": 4, "uint8": 1, "uint16": 2, "uint64": 8}[kind]
+            total[p] += a[name].size * width
+    tol = float(a["kkt_tolerance"][0])
+    values = {
+        "n_theta": str(n), "n_u": str(u), "n_tree_hp": str(a["tree_hp"].shape[0]), "n_nodes": str(a["node_hp"].shape[0]),
+        "tree_depth": str(int(a["tree_depth"][0])), "n_lists": str(a["list_offsets"].shape[0] - 1),
+        "n_regions": str(n_regions), "len_center": str(n), "len_tree_hp": str(a["tree_hp"].size),
+        "len_nodes": str(a["node_hp"].shape[0]), "len_list_offsets": str(a["list_offsets"].shape[0]),
+        "len_list_regions": str(a["list_regions"].shape[0]), "len_region_offsets": str(n_regions + 1),
+        "len_tree_axis": str(a["tree_hp"].shape[0]), "box_tol": _real(table.box_tolerance),
+        "representation": "UQH_EMPC_REP_ACTIVE_SET", "n_rows": str(a["kkt_r"].shape[0]),
+        "n_sets": str(a["set_offsets"].shape[0] - 1), "len_set_rows": str(a["set_rows"].shape[0]),
+        "kkt_tol": f"{c_float(tol)} /* {tol!r} */",
+        **{name: f"{sym}_{name}" for name, _ in _ACTIVE_SET_ARRAYS},
+    }  # fmt: skip
+    values.update(_domain_fields(sym, table, body))
+    bytes_d, bytes_f = total["double"], total["float"]
+    flops = int(table_set.manifest_entry(loop, mode)["worst_case_flops"]["active-set"])
+    macros = {"N_NODES": a["node_hp"].shape[0], "N_REGIONS": n_regions, "N_SETS": a["set_offsets"].shape[0] - 1,
+              "WORST_CASE_FLOPS": flops, "BYTES_DOUBLE": bytes_d, "BYTES_FLOAT": bytes_f}  # fmt: skip
+    extra = "/* the static worst case of one first move in floating-point operations (mpt.table_contract) */\n"
+    header = _header(table_set, table, precision, layout, macros, extra)
+    body.append(_descriptor(sym, values))
+    info = ControllerExport(loop, mode, sym, n, u, a["node_hp"].shape[0], n_regions, 0, bytes_d, bytes_f)
+    return header, "".join(body), info
+
+
+def _laws_files(table_set: TableSet, table: ControllerTable, precision: str,
+                layout: str) -> tuple[str, str, ControllerExport]:  # fmt: skip
+    a = dict(table.arrays)
+    a["tree_axis"] = table.tree_axes()
+    resolved = layout == "fast"
+    if resolved:
+        a["list_row_offsets"], a["list_rows"] = table.entry_row_refs()
+    loop, mode = table.loop, table.mode
+    sym = c_name(loop, mode)
+    n, u = table.n_theta, table.n_u
+    w = n + 1
+    for name in ("laws", "tree_hp", "hyperplanes", "list_regions", "region_rows", "region_law", *RESOLVED_ARRAYS):
+        if name in a and a[name].size > _INT32_MAX:
+            raise ExportError(f"{loop}-{mode}: {name} has too many entries for int32 indices")
+    # the runtime's law index is int64_t (uqh_empc_evaluate); its descriptor check refuses a larger product
+    counts = np.diff(a["law_offsets"])
+    if int(np.prod(counts.astype(object))) * MAX_ELEMENTS > _INT64_MAX:
+        raise ExportError(f"{loop}-{mode}: the law index (product of the law counts) does not fit int64")
+    dims = descriptor_dims(table, a["list_rows"].size if resolved else 0)
+    worst = worst_case_tests(table)
+    # the evaluator's arrays (embedded_bytes), the box theta_lo, theta_hi (for uqh_empc_clip), the
+    # axis marks and in the fast layout the resolved list rows
+    extra = 4 * (a["tree_axis"].size + (a["list_row_offsets"].size + a["list_rows"].size if resolved else 0))
+    bytes_d = embedded_bytes(table, "double") + 2 * n * 8 + extra
+    bytes_f = embedded_bytes(table, "float") + 2 * n * 4 + extra
+    flops = int(table_set.manifest_entry(loop, mode)["worst_case_flops"]["laws"])
+    comment = ("/* worst-case number of half-plane tests of one evaluation (the largest leaf depth plus,\n"
+               " * for a list leaf, the rows its list tests (list masks); a pass 2, in a numerical gap between\n"
+               " * regions, tests the list's rows once more: uqh_empc_worst_case_tests), and the static worst\n"
+               " * case in floating-point operations (mpt.table_contract, both passes) */\n")  # fmt: skip
+    macros = {"N_NODES": dims["n_nodes"], "N_REGIONS": dims["n_regions"], "WORST_CASE_TESTS": worst,
+              "WORST_CASE_FLOPS": flops, "BYTES_DOUBLE": bytes_d, "BYTES_FLOAT": bytes_f}  # fmt: skip
+    header = _header(table_set, table, precision, layout, macros, comment)
+    body = [_banner(f"{sym}.c - the {loop} controller of mode {mode}.", table_set, precision, layout), f'#include "{sym}.h"\n\n']
     for name, kind in DESCRIPTOR_ARRAYS:
         if name not in a:
             continue  # the resolved rows in the compact layout: NULL
-        values = a[name]
-        if kind == "float":
-            ctype, text = "uqh_empc_store", _floats(values, precision, w if values.ndim == 2 else 4)
-        elif kind == "uint32":
-            ctype, text = "uint32_t", _ints(values, suffix="u", per_line=12)
-        else:
-            ctype, text = "int32_t", _ints(values if name in DERIVED_ARRAYS else _int32(table, name))
-        body += f"static const {ctype} {sym}_{name}[{max(values.size, 1)}] = {{\n{text}\n}};\n\n"
+        values = a[name] if kind != "int32" or name in DERIVED_ARRAYS else _int32(table, name)
+        body.append(_c_array(sym, name, kind, values, precision, w))
     law_offsets = ", ".join(str(int(v)) for v in _int32(table, "law_offsets"))
-    body += (
-        f"const uqh_empc_controller {sym} = {{\n"
-        + "".join(f"    {int(v)}, /* {k} */\n" for k, v in dims.items())
-        + f"    {_real(table.box_tolerance)}, /* box_tol {table.box_tolerance!r} */\n"
-        f"    {_real(table.list_tolerance)}, /* list_tol {table.list_tolerance!r} */\n"
-        + "".join(f"    {sym}_{name},\n" if name in a else "    NULL,\n" for name, _ in DESCRIPTOR_ARRAYS)
-        + f"    {{{law_offsets}}} /* law_offsets */\n"
-        "};\n"
-    )
+    values = {k: str(int(v)) for k, v in dims.items()}
+    values.update({
+        "box_tol": f"{_real(table.box_tolerance)} /* {table.box_tolerance!r} */",
+        "list_tol": f"{_real(table.list_tolerance)} /* {table.list_tolerance!r} */",
+        **{name: (f"{sym}_{name}" if name in a else "NULL") for name, _ in DESCRIPTOR_ARRAYS},
+        "law_offsets": f"{{{law_offsets}}}", "representation": "UQH_EMPC_REP_LAWS",
+    })  # fmt: skip
+    values.update(_domain_fields(sym, table, body))
+    body.append(_descriptor(sym, values))
     info = ControllerExport(loop, mode, sym, n, u, dims["n_nodes"], dims["n_regions"], worst, bytes_d, bytes_f)
-    return header, body, info
+    return header, "".join(body), info
 
 
 def _switching(table_set: TableSet) -> tuple[str, dict]:
@@ -405,11 +557,15 @@ def _set_files(table_set: TableSet, infos: list[ControllerExport], precision: st
 # -- golden vectors ------------------------------------------------------------------
 
 
-def _margin(table: ControllerTable, t: np.ndarray) -> float:
-    """Smallest margin of the decisions of the point location at the normalised point t: the
-    |a't - c| of the splits on the tree path and, at a list leaf, the |max violation - list
-    tolerance| of each region checked up to the one holding t (0 when none holds: a gap)."""
-    a = table.arrays
+def _margin(table, t: np.ndarray) -> float:
+    """Smallest margin of the decisions of the evaluation at the normalised point t (in the stored
+    table that serves ``table``, t mapped into its domain): the |a't - c| of the splits on the tree
+    path and, at a list leaf, the margins of the candidates checked up to the one that holds t
+    (laws: |max violation - list tolerance| per region; active-set: the certificate's smallest
+    multiplier or slack from its slack, per set); 0 when none holds (a gap)."""
+    stored, td = table.stored_unit(t[None, :])
+    t = td[0]
+    a = stored.arrays
     margin, k = math.inf, 0
     for _ in range(int(a["tree_depth"][0])):
         h = int(a["node_hp"][k])
@@ -419,15 +575,36 @@ def _margin(table: ControllerTable, t: np.ndarray) -> float:
         s = float(row[:-1] @ t)
         margin = min(margin, abs(s - float(row[-1])))
         k = int(a["node_next"][k]) + (0 if s <= row[-1] else 1)
-    if int(a["node_hp"][k]) == fmt.LIST_LEAF:
-        g = int(a["node_next"][k])
-        for e in range(int(a["list_offsets"][g]), int(a["list_offsets"][g + 1])):
-            v = table.entry_violation(e, t) - table.list_tolerance
-            margin = min(margin, abs(v))
-            if v <= 0:
-                return margin
-        return 0.0
-    return margin
+    if int(a["node_hp"][k]) != fmt.LIST_LEAF:
+        return margin
+    g = int(a["node_next"][k])
+    if stored.representation == "active-set":
+        return min(margin, _certificate_margin(stored, g, t))
+    for e in range(int(a["list_offsets"][g]), int(a["list_offsets"][g + 1])):
+        v = stored.entry_violation(e, t) - stored.list_tolerance
+        margin = min(margin, abs(v))
+        if v <= 0:
+            return margin
+    return 0.0
+
+
+def _certificate_margin(table, g: int, t: np.ndarray) -> float:
+    """The smallest margin of the certificates of list ``g``'s candidates up to the certified one."""
+    a = table.arrays
+    r = a["kkt_r"][:, :-1] @ t + a["kkt_r"][:, -1]
+    checked = np.flatnonzero(table._list_rows[g])
+    margin = math.inf
+    for s in table._list_sets[table._list_set_offsets[g] : table._list_set_offsets[g + 1]]:
+        rows = a["set_rows"][a["set_offsets"][s] : a["set_offsets"][s + 1]].astype(np.int64)
+        lam = -np.linalg.solve(a["kkt_m"][np.ix_(rows, rows)], r[rows]) if rows.size else np.zeros(0)
+        slack = r[checked] + a["kkt_m"][np.ix_(checked, rows)] @ lam
+        slack = slack[~np.isin(checked, rows)]
+        tol = table._row_tol
+        worst = min(np.min(lam + tol[rows], initial=math.inf), np.min(slack + tol[checked][~np.isin(checked, rows)], initial=math.inf))
+        margin = min(margin, abs(worst))
+        if worst >= 0:
+            return margin
+    return 0.0
 
 
 def _golden(table_set: TableSet, rng: np.random.Generator) -> str:

@@ -46,6 +46,7 @@ class ActiveSetTable(TableBase):
         k = int(sizes.max(initial=0))
         self._m = m
         self.tolerance = float(a["kkt_tolerance"][0])
+        self._row_tol = np.append(self.tolerance * a["kkt_scale"], 0.0)  # per row (and the padding row m)
         pad = np.full((sizes.size, max(k, 1)), m, dtype=np.int64)  # row m: a zero row of the extended data
         inverse = np.zeros((sizes.size, max(k, 1), max(k, 1)))
         for s in range(sizes.size):
@@ -76,7 +77,7 @@ class ActiveSetTable(TableBase):
                 self._fail(f"array {name!r} is missing")
             if a[name].dtype != np.dtype(dtype) or a[name].ndim != ndim:
                 self._fail(f"array {name!r} must be {np.dtype(dtype)} with {ndim} dimension(s); got {a[name].dtype} {a[name].shape}")
-        for name in ("tree_hp", "kkt_r", "kkt_m", "kkt_k", "kkt_z", "kkt_tolerance", *fmt.MODEL_ARRAYS):
+        for name in ("tree_hp", "kkt_r", "kkt_m", "kkt_k", "kkt_z", "kkt_scale", "kkt_tolerance", *fmt.MODEL_ARRAYS):
             if a[name].dtype.kind == "f" and not np.all(np.isfinite(a[name])):
                 self._fail(f"array {name!r} has non-finite values")
         self._check_model()
@@ -84,12 +85,13 @@ class ActiveSetTable(TableBase):
         m = a["kkt_r"].shape[0]
         if not 1 <= m <= contract.MAX_ROWS:
             self._fail(f"kkt_r must have 1..{contract.MAX_ROWS} rows; got {m}")
-        shapes = {"kkt_r": (m, n + 1), "kkt_m": (m, m), "kkt_k": (u, m), "kkt_z": (u, n + 1), "kkt_tolerance": (1,)}
+        shapes = {"kkt_r": (m, n + 1), "kkt_m": (m, m), "kkt_k": (u, m), "kkt_z": (u, n + 1), "kkt_scale": (m,),
+                  "kkt_tolerance": (1,)}  # fmt: skip
         for name, shape in shapes.items():
             if a[name].shape != shape:
                 self._fail(f"array {name!r} must have shape {shape}; got {a[name].shape}")
-        if not a["kkt_tolerance"][0] >= 0:
-            self._fail("kkt_tolerance must be non-negative")
+        if not a["kkt_tolerance"][0] >= 0 or np.any(a["kkt_scale"] < 0):
+            self._fail("kkt_tolerance and kkt_scale must be non-negative")
         if a["set_offsets"].shape[0] < 2:
             self._fail("set_offsets must describe at least one active set")
         self._check_offsets("set_offsets", a["set_rows"].shape[0])
@@ -121,16 +123,15 @@ class ActiveSetTable(TableBase):
         return -np.einsum("pij,pj->pi", self._inverse[sets], r_a)
 
     def _certified(self, sets: np.ndarray, lists: np.ndarray, lam: np.ndarray, r: np.ndarray) -> np.ndarray:
-        tol = self.tolerance
         rows = self._pad[sets]  # (P, k)
         valid = rows < self._m
-        dual = np.all((lam >= -tol) | ~valid, axis=1)
+        dual = np.all((lam >= -self._row_tol[rows]) | ~valid, axis=1)
         cols = self._m_ext[: self._m][:, rows].transpose(1, 0, 2)  # (P, m, k)
         slack = r + np.einsum("pik,pk->pi", cols, lam)
         own = np.zeros((rows.shape[0], self._m + 1), dtype=bool)
         np.put_along_axis(own, rows, True, axis=1)  # the set's rows (slack 0 by construction); padding: column m
         checked = self._list_rows[lists] & ~own[:, : self._m]
-        primal = np.all((slack >= -tol) | ~checked, axis=1)
+        primal = np.all((slack >= -self._row_tol[None, : self._m]) | ~checked, axis=1)
         return dual & primal
 
     def _moves(self, sets: np.ndarray, lam: np.ndarray, t: np.ndarray) -> np.ndarray:

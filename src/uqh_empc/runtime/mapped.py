@@ -51,6 +51,11 @@ class MappedTable(TableBase):
             if not np.array_equal(mapped, arrays[name]):
                 self._fail(f"{name} is not the image of {representative.loop}-{representative.mode}'s under the recorded map")
 
+    def stored_unit(self, t: np.ndarray) -> tuple[TableBase, np.ndarray]:
+        """The representative's table and the points in its fundamental domain."""
+        zero = np.zeros(np.atleast_2d(t).shape[0], dtype=np.int64)
+        return self.representative.stored_unit(contract.invert_elements(np.atleast_2d(t), zero, self.theta_perm, self.theta_sign))
+
     def evaluate_unit(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """First moves at normalised points: ``t_rep = T^-1 t`` evaluated by the representative, mapped by ``P``."""
         zero = np.zeros(t.shape[0], dtype=np.int64)

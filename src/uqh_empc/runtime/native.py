@@ -75,7 +75,7 @@ _POINTERS = ("center", "inv_scale", "theta_lo", "theta_hi", "laws", "tree_hp", "
 """The int32 dimensions and lengths, and the arrays, of ``uqh_empc_controller`` in its field order."""
 _KKT_INTS = ("representation", "n_rows", "n_sets", "len_set_rows")
 _KKT_POINTERS = ("region_sets", "set_offsets", "set_rows", "list_regions16", "list_row_masks", "kkt_r", "kkt_m",
-                 "kkt_k", "kkt_z")  # fmt: skip
+                 "kkt_k", "kkt_z", "kkt_scale")  # fmt: skip
 """The active-set fields (runtime 6.0), in field order."""
 _POINTER_DTYPES = {"list_masks": np.uint32, "set_rows": np.uint8, "list_regions16": np.uint16, "list_row_masks": np.uint64}
 """The arrays that are not int32 or float64 in the descriptor."""

@@ -149,6 +149,11 @@ class TableBase:
         """First moves at normalised points of the box ``t`` (P, n): ``(du0 (P, n_u), status (P,), law (P,))``."""
         raise NotImplementedError
 
+    def stored_unit(self, t: np.ndarray) -> tuple[TableBase, np.ndarray]:
+        """The stored table that evaluates this one and each normalised point ``t`` (P, n) in its
+        fundamental domain (a stored table: itself, the points mapped into its domain)."""
+        return self, self.domain.into(t)[0]
+
     def evaluate(self, theta: Any) -> Evaluation:
         """Evaluate first moves at a batch of parameters ``theta`` (P, n_theta) (or one, (n_theta,)).
 

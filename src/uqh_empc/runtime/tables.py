@@ -337,6 +337,13 @@ class TableSet:
     def controllers(self) -> tuple[tuple[str, int], ...]:
         return tuple(self._controllers)
 
+    def manifest_entry(self, loop: str, mode: int) -> dict[str, Any]:
+        """The manifest's entry of one controller (``KeyError`` naming it if absent)."""
+        for entry in self.manifest["controllers"]:
+            if entry["loop"] == loop and entry["mode"] == mode:
+                return entry
+        raise KeyError(f"no controller {loop}-{mode} in {self.path}")
+
     def mode_model(self, loop: str, j: int) -> ModeModel:
         return self.controller(loop, j).mode_model()
 
@@ -657,10 +664,12 @@ EMBEDDED_ARRAYS = ("center", "inv_scale", "laws", "law_offsets", "tree_hp", "nod
 
 EMBEDDED_ACTIVE_SET: dict[str, int] = {
     "center": 0, "inv_scale": 0, "tree_hp": 0, "node_hp": 4, "node_next": 4, "list_offsets": 4, "list_regions": 2,
-    "list_row_masks": 8, "set_offsets": 4, "set_rows": 1, "kkt_r": 0, "kkt_m": 0, "kkt_k": 0, "kkt_z": 0,
+    "list_row_masks": 8, "region_sets": 4, "set_offsets": 4, "set_rows": 1, "kkt_r": 8, "kkt_m": 8, "kkt_k": 8,
+    "kkt_z": 8, "kkt_scale": 8,
 }  # fmt: skip
 """The arrays an embedded ``active-set`` evaluator needs and the bytes of an entry (0: a float of the
-storage precision): list entries are 16-bit set indices, set rows 8-bit row indices."""
+storage precision): list entries are 16-bit region indices, set rows 8-bit row indices, the KKT
+data double in every build."""
 
 EMBEDDED_MAPPED = ("center", "inv_scale")
 """The arrays a mapped controller's descriptor adds to its representative's."""
