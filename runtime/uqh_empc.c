@@ -173,7 +173,7 @@ static int uqh_empc_laws_ok(const uqh_empc_controller *c)
         }
         product *= count;
     }
-    if (product > INT64_MAX / UQH_EMPC_MAX_ELEMENTS) {
+    if (c->n_elements > 1 && product > INT64_MAX / c->n_elements) {
         return 0; /* the law index times the stabiliser's order, plus the element, fits int64 */
     }
     /* also false for a NaN; a negative list_tol (shrunken regions: more pass 2) is harmless */
@@ -1256,9 +1256,11 @@ int uqh_empc_check(const uqh_empc_controller *c)
     if (!uqh_empc_descriptor_ok(c)) {
         return UQH_EMPC_STATUS_BAD_TABLE;
     }
-    if (c->representative != NULL) {
-        return uqh_empc_element_ok(&c->image, c->n_theta, c->n_u) ? uqh_empc_check(c->representative)
-                                                                  : UQH_EMPC_STATUS_BAD_TABLE;
+    if (c->representative != NULL) { /* the image map, then the representative (stored: checked in descriptor_ok) */
+        if (!uqh_empc_element_ok(&c->image, c->n_theta, c->n_u)) {
+            return UQH_EMPC_STATUS_BAD_TABLE;
+        }
+        c = c->representative;
     }
     if (!uqh_empc_check_domain(c)) {
         return UQH_EMPC_STATUS_BAD_TABLE;

@@ -444,7 +444,7 @@ def _laws_files(table_set: TableSet, table: ControllerTable, precision: str,
             raise ExportError(f"{loop}-{mode}: {name} has too many entries for int32 indices")
     # the runtime's law index is int64_t (uqh_empc_evaluate); its descriptor check refuses a larger product
     counts = np.diff(a["law_offsets"])
-    if int(np.prod(counts.astype(object))) * MAX_ELEMENTS > _INT64_MAX:
+    if int(np.prod(counts.astype(object))) * table.domain.order > _INT64_MAX:
         raise ExportError(f"{loop}-{mode}: the law index (product of the law counts) does not fit int64")
     dims = descriptor_dims(table, a["list_rows"].size if resolved else 0)
     worst = worst_case_tests(table)

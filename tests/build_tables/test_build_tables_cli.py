@@ -57,7 +57,7 @@ def test_build_prints_progress_and_the_summary_table(small_set):
     # not a terminal: one summary line per controller, then where the set went
     for name in ("attitude-1", "altitude-1", "altitude-2"):
         assert any(line.startswith(f"{name}: ") and "regions" in line for line in lines), result.stderr
-    assert result.stdout.splitlines()[0].split()[:3] == ["controller", "regions", "laws"]
+    assert result.stdout.splitlines()[0].split()[:3] == ["controller", "group", "regions"]
     assert result.stdout.splitlines()[-1].startswith("total")
     ts = load_tables(out)
     assert ts.controllers == (("attitude", 1), ("altitude", 1), ("altitude", 2))

@@ -107,9 +107,11 @@ def synthetic_manifest_set(tmp_path):
     from uqh_empc.tables import write_table_set
 
     class Fake:
+        stored, representative, element = True, 1, None
+
         def __init__(self, arrays):
             self.loop, self.mode, self.arrays = "altitude", 1, arrays
-            self.counts, self.check = build.counts, None
+            self.counts, self.check, self.domain, self.bounds = build.counts, None, None, build.bounds
 
     build = build_controller(uqh_empc.seed_config(), "altitude", 1, BuildSettings(check_samples=0))
     arrays = dict(build.arrays)

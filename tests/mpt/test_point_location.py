@@ -105,8 +105,10 @@ def test_region_tree_on_random_mpqps(make_random_mpqp, seed):
 def test_region_tree_beats_the_sequential_search_on_the_hard_attitude_variant(hard_attitude):
     p, part = hard_attitude
     red = reduce_partition(part, slice(0, 3))
-    tree = build_region_tree(red)
-    # the worst query tests at most a hundredth of the rows the sequential search may test
+    # splits taken while they cut the larger child to 90 % (the default, 80 %, keeps lists longer
+    # for a five times smaller tree: decision T-5); the worst query then tests at most a hundredth
+    # of the rows the sequential search may test
+    tree = build_region_tree(red, RegionTreeSettings(progress=0.9))
     assert 100 * tree.worst_case_tests <= red.region_rows.shape[0]
     rng = np.random.default_rng(SEED)
     _assert_tree_matches(tree, red, rng.uniform(-1, 1, (4000, red.n_theta)))

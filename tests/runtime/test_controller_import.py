@@ -1,4 +1,7 @@
-"""``uqh_empc.runtime`` imports and runs with numpy alone (no scipy, cvxpy, osqp)."""
+"""``uqh_empc.runtime`` imports and runs with numpy alone (no scipy, cvxpy, osqp).
+
+Of the toolbox it imports only the table contract (:mod:`mpt.table_contract`, numpy-only: the
+rules every evaluator follows), through the package's lazy ``__init__``."""
 
 from __future__ import annotations
 
@@ -7,6 +10,8 @@ import sys
 import textwrap
 
 BLOCKED = ("scipy", "cvxpy", "osqp", "clarabel", "daqp", "mpt")
+ALLOWED = ("mpt", "mpt.table_contract")
+"""The toolbox modules the runtime may import: the package (its lazy ``__init__``) and the table contract."""
 
 SCRIPT = textwrap.dedent(
     f"""
@@ -14,10 +19,11 @@ SCRIPT = textwrap.dedent(
     import sys
 
     BLOCKED = {BLOCKED!r}
+    ALLOWED = {ALLOWED!r}
 
     class Blocker(importlib.abc.MetaPathFinder):
         def find_spec(self, name, path=None, target=None):
-            if name.split(".")[0] in BLOCKED:
+            if name.split(".")[0] in BLOCKED and name not in ALLOWED:
                 raise ImportError(f"{{name}} is blocked in this test")
             return None
 
@@ -48,7 +54,7 @@ SCRIPT = textwrap.dedent(
     assert command.status is rt.Status.OK and np.all(np.isfinite(command.U))
     command = controller.step(rt.Measurement(float("nan"), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
     assert command.status is rt.Status.NON_FINITE and np.all(np.isfinite(command.U))
-    loaded = sorted(m for m in sys.modules if m.split(".")[0] in BLOCKED)
+    loaded = sorted(m for m in sys.modules if m.split(".")[0] in BLOCKED and m not in ALLOWED)
     assert not loaded, loaded
     print("ok")
     """
@@ -67,7 +73,10 @@ def test_runtime_modules_do_not_import_heavy_packages():
 
     import uqh_empc.runtime as rt
 
+    allowed = ("from mpt import table_contract", "from mpt.table_contract import")
     for path in pathlib.Path(rt.__file__).parent.glob("*.py"):
         text = path.read_text(encoding="utf-8")
+        for line in allowed:
+            text = text.replace(line, "")
         for name in BLOCKED:
             assert f"import {name}" not in text and f"from {name}" not in text, (path.name, name)

@@ -55,7 +55,7 @@ def level(**kw) -> Measurement:
 
 def test_status_codes():
     assert [(s.name, int(s)) for s in Status] == [
-        ("OK", 0), ("CLIPPED", 1), ("OUTSIDE_BOX", 2), ("NON_FINITE", 3), ("BAD_TABLE", 4)
+        ("OK", 0), ("CLIPPED", 1), ("OUTSIDE_BOX", 2), ("NON_FINITE", 3), ("BAD_TABLE", 4), ("UNCERTIFIED", 5)
     ]  # fmt: skip
     assert Status.OK.usable and Status.CLIPPED.usable and not Status.OUTSIDE_BOX.usable
 

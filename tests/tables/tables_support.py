@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from mpt import table_contract as contract
 from uqh_empc.loops import loop_spec
 from uqh_empc.runtime import tableformat as fmt
 
@@ -12,12 +13,29 @@ SEED = 7
 
 
 class _FakeBuild:
+    """A stored controller's build (as :class:`uqh_empc.build.ControllerBuild`) of synthetic arrays."""
+
+    stored = True
+    element = None
+    domain = None
+
     def __init__(self, loop: str, mode: int, arrays: dict) -> None:
         self.loop, self.mode, self.arrays = loop, mode, arrays
-        self.counts = {"regions": 3, "laws": [3], "joint_laws": 3, "hyperplanes": 2, "tree_nodes": 3,
+        self.representative = mode
+        n_u = arrays["law_offsets"].shape[0] - 1
+        self.counts = {"regions": 3, "laws": [3] * n_u, "joint_laws": 3, "hyperplanes": 2, "tree_nodes": 3,
                        "tree_leaves": 2, "list_leaves": 1, "list_length_mean": 2.0, "list_length_max": 2,
                        "tree_hyperplanes": 1, "depth_max": 1, "depth_mean": 1.0, "worst_case_tests": 5}  # fmt: skip
+        self.bounds = {rep: _bound(arrays, rep) for rep in contract.REPRESENTATIONS}
         self.check = {}
+
+
+def _bound(arrays: dict, representation: str) -> int:
+    """The static bound of valid arrays; 0 for the deliberately inconsistent ones of the integrity tests."""
+    try:
+        return contract.worst_case_flops(arrays, representation)
+    except (IndexError, ValueError, KeyError):
+        return 0
 
 
 def synthetic_arrays(loop: str, rng: np.random.Generator) -> dict[str, np.ndarray]:
@@ -53,4 +71,26 @@ def synthetic_arrays(loop: str, rng: np.random.Generator) -> dict[str, np.ndarra
         "u_ss_map": rng.standard_normal((u, spec.n_d)),
         "u_min": -np.ones(u),
         "u_max": np.ones(u),
+        **synthetic_active_sets(n, u, rng),
+    }
+
+
+def synthetic_active_sets(n: int, u: int, rng: np.random.Generator) -> dict[str, np.ndarray]:
+    """The active-set arrays of the three regions of :func:`synthetic_arrays` over three constraint
+    rows: region 0 unconstrained, region 1 with row 0 active, region 2 with row 1."""
+    m = 3
+    B = rng.standard_normal((m, m + 1))
+    M = B @ B.T
+    d = np.sqrt(np.diag(M))
+    return {
+        "region_sets": np.arange(4, dtype=np.int64),
+        "set_offsets": np.array([0, 0, 1, 2], dtype=np.int64),
+        "set_rows": np.array([0, 1], dtype=np.uint8),
+        "list_row_masks": np.array([3], dtype=np.uint64),
+        "kkt_r": rng.standard_normal((m, n + 1)),
+        "kkt_m": M / d[:, None] / d[None, :],
+        "kkt_k": rng.standard_normal((u, m)),
+        "kkt_z": rng.standard_normal((u, n + 1)),
+        "kkt_scale": np.ones(m),
+        "kkt_tolerance": np.array([contract.KKT_TOLERANCE]),
     }

@@ -22,7 +22,9 @@ GAP = 1e-4
 
 
 def _altered(table: ControllerTable, arrays: dict) -> ControllerTable:
-    return ControllerTable(table.loop, table.mode, arrays, table.box_tolerance, "altered", table.list_tolerance)
+    """The table with other arrays (the same fundamental domain)."""
+    return ControllerTable(table.loop, table.mode, arrays, table.box_tolerance, "altered", table.list_tolerance,
+                           table.domain)  # fmt: skip
 
 
 @pytest.fixture(scope="module")

@@ -25,6 +25,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
         "for about twice the data of the coupled attitude modes; compact: without them (same results)",
     )
     parser.add_argument(
+        "--representation", default="laws", choices=("laws", "active-set"),
+        help="laws (default): regions' half-spaces and affine laws; active-set: each region's active set, "
+        "one KKT solve per candidate (about a tenth of the data)",
+    )  # fmt: skip
+    parser.add_argument(
         "--with-runtime", action="store_true",
         help="also copy the runtime sources (uqh_empc.h, uqh_empc.c) into --out: a self-contained directory",
     )  # fmt: skip
@@ -35,7 +40,7 @@ def run(args: argparse.Namespace) -> int:
     from uqh_empc.runtime.tables import TableError, load_tables
 
     try:
-        table_set = load_tables(args.tables)
+        table_set = load_tables(args.tables, args.representation)
     except TableError as exc:
         raise UserError(str(exc)) from None
     out = Path(args.out)
@@ -47,8 +52,8 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"{args.tables}: {exc}") from None
     except OSError as exc:
         raise UserError(f"--out {out}: cannot write ({exc.strerror or exc})") from None
-    print(f"table set {args.tables} (sha256 {table_set.sha256[:16]}...) -> {out} ({report.precision} storage, "
-          f"{report.layout} layout)")  # fmt: skip
+    print(f"table set {args.tables} (sha256 {table_set.sha256[:16]}...) -> {out} ({args.representation}, "
+          f"{report.precision} storage, {report.layout} layout)")  # fmt: skip
     print(f"{'controller':12s} {'n_theta':>7s} {'n_u':>3s} {'regions':>7s} {'nodes':>7s} {'tests':>5s} "
           f"{'bytes double':>12s} {'bytes float':>11s}")  # fmt: skip
     for c in report.controllers:

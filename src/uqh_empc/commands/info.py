@@ -62,10 +62,17 @@ def rows(table_set, log: dict | None = None) -> list[dict]:
 
 
 def print_summary(table_set, stream: TextIO, log: dict | None = None) -> None:
-    """The human table of :func:`rows`, with a total line."""
+    """The human table of :func:`rows`, with a total line.
+
+    Columns: the group (``stab k``: a stored table with a stabiliser of ``k`` elements; ``= name``:
+    the image of that controller, which has no tables of its own), regions, laws, tree nodes,
+    depth, longest list, mean tests of a sampled query, the static worst case of one first move in
+    floating-point operations of each representation (laws, AS: active-set), the embedded C data
+    in float storage of each, and the build time.
+    """
     data = rows(table_set, log)
     header = (f"{'controller':12s} {'group':>12s} {'regions':>8s} {'laws':>14s} {'nodes':>6s} {'depth':>5s} "
-              f"{'list':>4s} {'mean':>5s} {'flops laws':>10s} {'active-set':>10s} {'C float':>9s} {'AS float':>9s} "
+              f"{'list':>4s} {'mean':>5s} {'flops laws':>10s} {'flops AS':>10s} {'C float':>9s} {'AS float':>9s} "
               f"{'build s':>7s}")  # fmt: skip
     print(header, file=stream)
     for r in data:
@@ -91,8 +98,6 @@ def print_summary(table_set, stream: TextIO, log: dict | None = None) -> None:
         f"{total_build:7.1f}",
         file=stream,
     )
-    print("(flops: the static worst case of one first move, per representation; bytes: embedded C data in float storage)",
-          file=stream)  # fmt: skip
 
 
 def run(args: argparse.Namespace) -> int:

@@ -31,10 +31,12 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--controller", action="append", metavar="NAME",
                         help="verify only this controller, e.g. attitude-1 (repeatable; default: all)")  # fmt: skip
     parser.add_argument("--no-closed-loop", action="store_true", help="skip the closed-loop check (scenarios S1-S5)")
+    parser.add_argument("--representation", default="laws", choices=("laws", "active-set"),
+                        help="the tables' representation the first moves are evaluated with (default laws)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
 
 
-def _load(path_text: str):
+def _load(path_text: str, representation: str = "laws"):
     from uqh_empc.runtime.tables import TableError, load_tables
 
     path = Path(path_text)
@@ -43,7 +45,7 @@ def _load(path_text: str):
     if not path.is_dir():
         raise UserError(f"--tables: {path_text} is a file, not a table set directory")
     try:
-        return load_tables(path)
+        return load_tables(path, representation)
     except TableError as exc:
         raise UserError(f"--tables: {exc}") from None
 
@@ -114,8 +116,8 @@ def print_report(report, stream) -> None:
     """The human table of a :class:`uqh_empc.verify.VerifyReport`."""
     tol = report.tolerances
     referee = report.referee or "none"
-    print(f"table set {report.path} (sha256 {report.sha256[:16]}...), oracle {report.oracle}, referee {referee}, "
-          f"seed {report.seed}", file=stream)  # fmt: skip
+    print(f"table set {report.path} (sha256 {report.sha256[:16]}...), {report.representation} representation, "
+          f"oracle {report.oracle}, referee {referee}, seed {report.seed}", file=stream)  # fmt: skip
     header = (f"{'controller':12s} {'samples':>8s} {'max err':>9s} {'p99':>9s} {'disputed':>8s} {'holes':>5s} "
               f"{'overlaps':>8s} {'facet fails':>11s} {'max KKT':>9s} {'closed loop':>11s} {'pass':>4s}")  # fmt: skip
     print(header, file=stream)
@@ -152,7 +154,7 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"--oracle must be one of {', '.join(ORACLES)}; got {args.oracle!r}")
     if args.referee not in ("auto", "none", *ORACLES):
         raise UserError(f"--referee must be auto, none or one of {', '.join(ORACLES)}; got {args.referee!r}")
-    table_set = _load(args.tables)
+    table_set = _load(args.tables, args.representation)
     chosen = _controllers(args.controller, table_set)
     names = [f"{l}-{m}" for l, m in (chosen or table_set.controllers)]
     progress = _Progress(names, closed_loop=not args.no_closed_loop)

@@ -576,7 +576,7 @@ def evaluator(table: Any) -> NativeEvaluator | None:
         counts = np.diff(a["law_offsets"]).astype(object)
         resolved = table.entry_row_refs()
         largest = max([a[name].size for name in _POINTERS if name in a] + [resolved[1].size])
-        if int(np.prod(counts)) * MAX_ELEMENTS > 2**63 - 1 or largest > 2**31 - 1:
+        if int(np.prod(counts)) * table.domain.order > 2**63 - 1 or largest > 2**31 - 1:
             return None  # the law index does not fit the runtime's int64, or an index its int32
         return NativeEvaluator(table, lib, resolved)
     except (ValueError, TypeError, OverflowError):

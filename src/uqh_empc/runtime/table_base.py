@@ -128,7 +128,6 @@ class TableBase:
         self.arrays = arrays
         self.box_tolerance = box_tolerance
         self.file = file
-        self._native = _UNSET
 
     def _fail(self, check: str) -> None:
         raise TableError(f"{self.file}: {check}")
@@ -194,11 +193,12 @@ class TableBase:
 
     def _native_evaluator(self):
         """The cached :class:`~uqh_empc.runtime.native.NativeEvaluator`, or None (numpy only)."""
-        if self._native is _UNSET:
+        native = self.__dict__.get("_native", _UNSET)
+        if native is _UNSET:
             from uqh_empc.runtime import native as native_module
 
-            self._native = native_module.evaluator(self)
-        return self._native
+            native = self._native = native_module.evaluator(self)
+        return native
 
     def evaluate_one(self, theta: Any) -> tuple[np.ndarray, Status, int]:
         """First move at one parameter ``theta`` (n_theta,): ``(du0, status, law index)``.
@@ -212,7 +212,7 @@ class TableBase:
 
     def _one(self, theta: np.ndarray) -> tuple[np.ndarray, int, int]:
         """``(du0, status code, law)`` at one float64 parameter: the native call when it applies."""
-        native = self._native
+        native = self.__dict__.get("_native", _UNSET)
         if native is _UNSET:
             native = self._native_evaluator()
         if native is not None and theta.shape == native.shape:

@@ -278,9 +278,10 @@ class ControllerTable(TableBase):
         return du0, np.zeros(t.shape[0], dtype=np.int8), law
 
     def locate_regions(self, theta: np.ndarray, tol: float = 1e-8) -> np.ndarray:
-        """Sequential search (the reference): first region holding each parameter, -1 if none."""
+        """Sequential search (the reference): first region holding each parameter (mapped into the
+        stored domain), -1 if none."""
         a = self.arrays
-        t = self.unit(np.atleast_2d(np.asarray(theta, dtype=np.float64)))
+        t = self.domain.into(self.unit(np.atleast_2d(np.asarray(theta, dtype=np.float64))))[0]
         refs = a["region_rows"]
         rows = a["hyperplanes"][np.abs(refs) - 1] * np.where(refs > 0, 1.0, -1.0)[:, None]
         viol = t @ rows[:, :-1].T - rows[:, -1]  # (P, Q)

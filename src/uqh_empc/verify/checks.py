@@ -6,9 +6,11 @@ import math
 import time
 from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
+from mpt import table_contract as contract
 from mpt.check import kkt_residual
 from mpt.oracle import QPOracle
 from mpt.problem import MPQP
@@ -183,13 +185,32 @@ def _evaluate(table_set, loop: str, mode: int, theta: np.ndarray) -> tuple[np.nd
     return ev.du0, ev.status == int(Status.OK)
 
 
-def _regions(g: _Geometry, theta: np.ndarray, ok: np.ndarray, wanted: np.ndarray) -> np.ndarray:
-    """The region the search tree finds for the ``wanted`` parameters that evaluated OK (-1 elsewhere)."""
+def _regions(g: _Geometry, table, theta: np.ndarray, ok: np.ndarray, wanted: np.ndarray) -> np.ndarray:
+    """The region the search tree finds for the ``wanted`` parameters that evaluated OK (-1 elsewhere),
+    in the stored table that serves ``table``."""
     regions = np.full(theta.shape[0], -1, dtype=np.int64)
     idx = np.flatnonzero(wanted & ok)
     if idx.size:
-        regions[idx] = g.table.walk(g.table.unit(theta[idx]))
+        regions[idx] = g.table.walk(_stored_unit(table, theta[idx]))
     return regions
+
+
+def _stored_unit(table, theta: np.ndarray) -> np.ndarray:
+    """Parameters of ``table`` (P, n) as normalised points of the stored table that serves it, in its domain."""
+    return table.stored_unit(table.unit(np.atleast_2d(theta)))[1]
+
+
+def _stored_geometry(table) -> tuple[_Geometry, Any]:
+    """The geometry of the stored table that serves ``table`` (its regions cut by its fundamental
+    domain), and that stored table; a laws view of an active-set table's arrays (both are stored)."""
+    from uqh_empc.runtime.tables import ControllerTable
+
+    stored, _ = table.stored_unit(np.zeros((1, table.n_theta)))
+    laws = stored
+    if stored.representation != "laws":
+        laws = ControllerTable(stored.loop, stored.mode, stored.arrays, stored.box_tolerance, stored.file,
+                               domain=stored.domain)  # fmt: skip
+    return _Geometry(laws), stored
 
 
 def _kkt_at(problem: MPQP, theta: np.ndarray, z: np.ndarray, tol: VerifyTolerances) -> float:
@@ -257,8 +278,14 @@ def verify_controller(
     tolerances: VerifyTolerances = TOLERANCES,
     progress: Progress | None = None,
     referee: str | None = "auto",
+    shared: dict | None = None,
 ) -> ControllerReport:
     """Verify one controller of a table set (the four checks of the module docstring).
+
+    A mapped controller (the image of its orbit's representative) is checked at its own samples
+    against its own QP; its regions are its representative's, whose coverage and KKT checks count
+    once, in the representative's report (the near-facet samples are the representative's facet
+    points mapped to the mode).
 
     Parameters
     ----------
@@ -279,6 +306,8 @@ def verify_controller(
         Where the oracle gives no solution or disagrees with the table, the referee solves
         again; if it agrees with the table the sample is a *dispute* (charged to the oracle,
         counted, not a failure). ``"auto"``: DAQP, or OSQP for the DAQP oracle.
+    shared : dict, optional
+        Results of the stored tables' geometric checks, reused across the controllers they serve.
 
     Returns
     -------
@@ -305,15 +334,24 @@ def verify_controller(
                                 "the table's parameter box differs from the condensed problem's (another configuration?)"))  # fmt: skip
         counted += 1
     scale = a["u_max"] - a["u_min"]
-    g = _Geometry(table)
-    centres, radii = chebyshev_centres(g)
+    shared = {} if shared is None else shared
+    g, stored = _stored_geometry(table)
+    key = (stored.loop, stored.mode)
+    mapped = stored is not table  # its regions are its representative's: checked there, once
+    if key not in shared:
+        centres, radii = chebyshev_centres(g)
+        shared[key] = {"centres": (centres, radii)}
+    centres, radii = shared[key]["centres"]
     seconds["setup"] = time.perf_counter() - t0
 
     # 2. coverage (first: its facet points seed the near-facet samples)
     t1 = time.perf_counter()
-    cover = check_coverage(g, tol, name, progress, centres=(centres, radii))
-    failures.extend(cover.failures)
-    counted += cover.n_failures
+    if "cover" not in shared[key]:
+        shared[key]["cover"] = check_coverage(g, tol, f"{stored.loop}-{stored.mode}", progress, centres=(centres, radii))
+    cover = shared[key]["cover"]
+    if not mapped:
+        failures.extend(cover.failures)
+        counted += cover.n_failures
     seconds["coverage"] = time.perf_counter() - t1
 
     # 1. sampled equivalence, holes, overlaps
@@ -323,18 +361,21 @@ def verify_controller(
     pick = rng.choice(cover.centres.shape[0], size=n_pairs, replace=False) if n_pairs else np.zeros(0, dtype=np.int64)
     c, nrm = cover.centres[pick], cover.normals[pick]
     near_t = np.clip(np.vstack([c - tol.near_facet * nrm, c + tol.near_facet * nrm]), -1.0, 1.0)
-    theta = np.vstack([uniform, g.theta(near_t)]) if n_pairs else uniform
+    if mapped:  # the representative's facet points, mapped to this mode (theta_mode = T theta_rep)
+        near_t = contract.apply_elements(near_t, np.zeros(near_t.shape[0], dtype=np.int64), table.theta_perm,
+                                         table.theta_sign)  # fmt: skip
+    theta = np.vstack([uniform, table.arrays["center"] + near_t / table.arrays["inv_scale"]]) if n_pairs else uniform
     du0, ok = _evaluate(table_set, loop, mode, theta)
     res = judge.first_moves(theta, du0, ok, scale, progress, name, "samples")
     err, answered, disputed = res["err"], res["answered"], res["disputed"]
-    first, inner = g.locate(table.unit(theta), tol.facet)
+    first, inner = g.locate(_stored_unit(table, theta), tol.facet)
     holes, overlaps, bad = first < 0, inner >= 2, err > tol.error
     no_answer = ok & ~answered
     worst = int(np.argmax(err)) if err.size else -1
     wanted = bad | no_answer
     if worst >= 0:
         wanted[worst] = True
-    regions = _regions(g, theta, ok, wanted)  # attribution of the failures (and of the worst sample)
+    regions = _regions(g, table, theta, ok, wanted)  # attribution of the failures (and of the worst sample)
     failures += _grouped("equivalence", name, err, bad, regions, theta, "|du0 error| / input range")
     failures += _grouped("evaluator", name, np.ones(theta.shape[0]), ~ok, regions, theta, "no first move inside the box")
     failures += _grouped("hole", name, np.ones(theta.shape[0]), holes, first, theta, "sample in no region")
@@ -346,9 +387,12 @@ def verify_controller(
     oracle_err = res["oracle_err"]
     seconds["samples"] = time.perf_counter() - t2
 
-    # 3. KKT at the Chebyshev centres
+    # 3. KKT at the Chebyshev centres (of a stored table: a mapped one's are its representative's)
     t3 = time.perf_counter()
-    kkt, kkt_none = _kkt(table, g, judge, centres, radii, tol, progress, name)
+    if mapped:
+        kkt, kkt_none = np.full(g.N, np.nan), np.zeros(g.N, dtype=bool)
+    else:
+        kkt, kkt_none = _kkt(g.table, g, judge, centres, radii, tol, progress, name)
     oracle_fail += int(kkt_none.sum())
     failures += _grouped("oracle", name, np.ones(g.N), kkt_none, np.arange(g.N), g.theta(centres),
                          "no oracle gave a solution at the region's centre")  # fmt: skip
@@ -375,7 +419,7 @@ def verify_controller(
             cl = judge.first_moves(cl_theta, cl_du0, cl_ok, scale, progress, name, "closed-loop")
             cl_bad = cl["err"] > tol.error
             cl_none = cl_ok & ~cl["answered"]
-            cl_regions = _regions(g, cl_theta, cl_ok, cl_bad | cl_none)
+            cl_regions = _regions(g, table, cl_theta, cl_ok, cl_bad | cl_none)
             failures += _grouped("closed-loop", name, cl["err"], cl_bad, cl_regions, cl_theta, "|du0 error| / input range")
             failures += _grouped("evaluator", name, np.ones(cl_points), ~cl_ok, cl_regions, cl_theta,
                                  "no first move at a closed-loop parameter")  # fmt: skip
@@ -546,10 +590,12 @@ def verify_tables(
         note = "skipped (not requested)"
     children = np.random.SeedSequence(int(seed)).spawn(len(every))
     reports = []
+    shared: dict = {}
     for key in chosen:
         rng = np.random.default_rng(children[every.index(key)])
         cl = None if cl_params is None else cl_params.get(key, np.zeros((0, table_set.controller(*key).n_theta)))
-        report = verify_controller(table_set, key[0], key[1], oracle, int(samples), rng, cl, tolerances, progress, referee)
+        report = verify_controller(table_set, key[0], key[1], oracle, int(samples), rng, cl, tolerances, progress, referee,
+                                   shared)  # fmt: skip
         reports.append(report)
         if on_done is not None:
             on_done(report)
@@ -566,4 +612,5 @@ def verify_tables(
         closed_loop_note=note,
         wall_seconds=time.perf_counter() - t0,
         passed=all(r.passed for r in reports),
+        representation=table_set.representation,
     )

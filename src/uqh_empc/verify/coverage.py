@@ -15,7 +15,7 @@ from mpt.validity import RowValidity
 from mpt.lp import maximise
 from uqh_empc.verify.report import MAX_LISTED, TOLERANCES, Coverage, Failure, VerifyTolerances, _theta_tuple
 
-__all__ = ["check_coverage", "chebyshev_centres", "FOOT_MARGIN", "VALIDITY_BATCH"]
+__all__ = ["check_coverage", "chebyshev_centres", "domain_halfspaces", "FOOT_MARGIN", "VALIDITY_BATCH"]
 
 Progress = Callable[[str, str, int, int], None]
 """``progress(controller, stage, done, total)``."""
@@ -28,16 +28,47 @@ VALIDITY_BATCH = 4096
 """Facets per batch of validity LPs."""
 
 
-class _Geometry:
-    """Signed rows of a table's regions, the regions by signed hyperplane reference, the box faces."""
+def domain_halfspaces(table) -> np.ndarray | None:
+    """The cone ``a' t <= 0`` (rows ``a``) of a stored table's fundamental domain, None for the whole box."""
+    from mpt.symmetry import FundamentalDomain, SignedPermutation
 
-    def __init__(self, table) -> None:
+    d = getattr(table, "domain", None)
+    if d is None or d.order <= 1:
+        return None
+    elements = tuple(SignedPermutation(d.theta_perm[e], d.theta_sign[e]) for e in range(d.order))
+    return FundamentalDomain(elements, d.keys).halfspaces
+
+
+class _Geometry:
+    """Signed rows of a table's regions, the regions by signed hyperplane reference, the box faces.
+
+    A table of a fundamental domain (``domain``: the cone ``a' t <= 0`` of its rows) holds the
+    regions meeting the domain whole; the geometry is that of each region cut by the domain (the
+    domain's rows join every region's, and like the box faces they bound what must be covered).
+    """
+
+    def __init__(self, table, domain: np.ndarray | None = None) -> None:
         a = table.arrays
+        if domain is None:
+            domain = domain_halfspaces(table)
         self.table = table
         self.n = table.n_theta
-        self.hp = np.ascontiguousarray(a["hyperplanes"], dtype=np.float64)
-        self.refs = np.ascontiguousarray(a["region_rows"], dtype=np.intc)
-        self.offsets = np.ascontiguousarray(a["region_offsets"], dtype=np.longlong)
+        hp = np.asarray(a["hyperplanes"], dtype=np.float64)
+        refs = np.asarray(a["region_rows"], dtype=np.intc)
+        offsets = np.asarray(a["region_offsets"], dtype=np.longlong)
+        q = 0 if domain is None else int(np.atleast_2d(domain).shape[0])
+        if q:
+            D = np.atleast_2d(np.asarray(domain, dtype=np.float64))
+            hp = np.vstack([hp, np.hstack([D / np.linalg.norm(D, axis=1)[:, None], np.zeros((q, 1))])])
+            counts = np.diff(offsets)
+            extra = np.arange(hp.shape[0] - q + 1, hp.shape[0] + 1, dtype=np.intc)
+            parts = [np.concatenate([refs[offsets[r] : offsets[r + 1]], extra]) for r in range(counts.size)]
+            refs = np.concatenate(parts) if parts else refs
+            offsets = np.concatenate([[0], np.cumsum(counts + q)]).astype(np.longlong)
+        self.domain_rows = q
+        self.hp = np.ascontiguousarray(hp)
+        self.refs = np.ascontiguousarray(refs, dtype=np.intc)
+        self.offsets = np.ascontiguousarray(offsets, dtype=np.longlong)
         self.N = int(self.offsets.shape[0] - 1)
         H = self.hp.shape[0]
         sign = np.where(self.refs > 0, 1.0, -1.0)
@@ -51,8 +82,10 @@ class _Geometry:
         peak = np.abs(normals).max(axis=1, initial=0.0)
         unit_axis = (np.count_nonzero(normals, axis=1) == 1) & np.isclose(peak, 1.0, rtol=0, atol=1e-12)
         self.box_hp = unit_axis & np.isclose(np.abs(self.hp[:, -1]), 1.0, rtol=0, atol=1e-12)
-        # a stored row that is a face of the unit box, seen from inside (a't <= 1 with a = +-e_k)
-        self.box_row = self.box_hp[np.abs(self.refs) - 1] & (self.b > 0)
+        # a stored row that is a face of the unit box, seen from inside (a't <= 1 with a = +-e_k), or
+        # a boundary of the fundamental domain (not a facet: what lies beyond is the image of the domain)
+        self.box_hp[H - q :] = True
+        self.box_row = (self.box_hp[np.abs(self.refs) - 1] & (self.b > 0)) | (np.abs(self.refs) > H - q)
         # regions by signed reference: key = ref + H in [0, 2H]
         key = self.refs.astype(np.int64) + H
         order = np.argsort(key, kind="stable")
@@ -352,7 +385,9 @@ def check_coverage(
     if progress is not None:
         progress(controller, "coverage", total, total)
     normals = g.A[facet_rows[kept]]
-    return Coverage(facets=total, pieces=pieces, slivers=slivers, failures=tuple(failures), n_failures=n_fail,
+    # a fundamental domain's table: the facets that meet the domain (the others bound images of it)
+    facets = total if not g.domain_rows else int(kept.sum())
+    return Coverage(facets=facets, pieces=pieces, slivers=slivers, failures=tuple(failures), n_failures=n_fail,
                     centres=point[kept], normals=normals, regions=g.region_of_row[facet_rows[kept]])  # fmt: skip
 
 

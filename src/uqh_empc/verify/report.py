@@ -280,6 +280,8 @@ class VerifyReport:
         Why it did not (or None).
     wall_seconds : float
     passed : bool
+    representation : str
+        The representation the first moves were evaluated with (``laws`` or ``active-set``).
     """
 
     path: str
@@ -294,6 +296,7 @@ class VerifyReport:
     closed_loop_note: str | None
     wall_seconds: float
     passed: bool
+    representation: str = "laws"
 
     @property
     def failures(self) -> tuple[Failure, ...]:
@@ -303,6 +306,7 @@ class VerifyReport:
         return {
             "tables": self.path,
             "sha256": self.sha256,
+            "representation": self.representation,
             "oracle": self.oracle,
             "referee": self.referee,
             "seed": self.seed,
