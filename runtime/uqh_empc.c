@@ -23,6 +23,17 @@ typedef char uqh_empc_int_holds_int32[(sizeof(int) >= sizeof(int32_t)) ? 1 : -1]
 
 #define UQH_EMPC_BAD (-UQH_EMPC_STATUS_BAD_TABLE)
 
+/* UQH_EMPC_EXHAUSTIVE: a measurement build, never for control. Every candidate of a list is
+ * checked in full (no test stops at its first failure) and none is accepted early: a laws list
+ * always goes on to pass 2, an active-set list returns the last candidate's move after checking
+ * them all. An evaluation then executes the static worst case of its leaf (the instructions of any
+ * evaluation ending in that leaf are a prefix of these), which benchmarks/small_tables.py counts. */
+#ifdef UQH_EMPC_EXHAUSTIVE
+#define UQH_EMPC_EARLY_EXIT 0
+#else
+#define UQH_EMPC_EARLY_EXIT 1
+#endif
+
 #if defined(UQH_EMPC_USE_FLOAT) || defined(UQH_EMPC_STORAGE_FLOAT)
 /* In float, t = (theta - center) * inv_scale carries a few float rounding errors (and a
  * float 1 + 1e-9 is 1): a parameter clipped to the box must never be refused, so the box
@@ -503,15 +514,19 @@ static int uqh_empc_holds(const uqh_empc_controller *c, uqh_empc_rows *it, const
 {
     uqh_empc_real v;
     int32_t q;
+    int held = 1;
     while ((q = uqh_empc_rows_next(it)) >= 0) {
         if (!uqh_empc_row_value(c, it->refs[q], t, &v)) {
             return -1;
         }
         if (!(v <= c->list_tol)) {
-            return 0;
+            held = 0;
+            if (UQH_EMPC_EARLY_EXIT) {
+                return 0;
+            }
         }
     }
-    return 1;
+    return held;
 }
 
 /* The largest v over the rows of it (pass 2 of a list; the first row sets it, *worst is left as
@@ -553,12 +568,12 @@ static int32_t uqh_empc_pick(const uqh_empc_controller *c, int32_t g, const uqh_
         } else if (r >= 0 && r < c->n_regions) {
             int32_t q, end;
             held = uqh_empc_span(c->list_row_offsets, e, c->len_list_rows, &q, &end) ? 1 : -1;
-            for (; held > 0 && q < end; ++q) { /* the resolved rows: one run of references */
+            for (; (UQH_EMPC_EARLY_EXIT ? held > 0 : held >= 0) && q < end; ++q) { /* the resolved rows: one run */
                 uqh_empc_real v;
-                held = !uqh_empc_row_value(c, c->list_rows[q], t, &v) ? -1 : (v <= c->list_tol);
+                held = !uqh_empc_row_value(c, c->list_rows[q], t, &v) ? -1 : (held && v <= c->list_tol);
             }
         }
-        if (held != 0) {
+        if (held < 0 || (held > 0 && UQH_EMPC_EARLY_EXIT)) {
             return held > 0 ? r : UQH_EMPC_BAD;
         }
     }
@@ -750,9 +765,13 @@ static int uqh_empc_certified(const uqh_empc_controller *c, const uint8_t *rows,
     const double tol = c->kkt_tol;
     const size_t m = (size_t)c->n_rows;
     int32_t j, i;
+    int ok = 1;
     for (j = 0; j < k; ++j) {
         if (!(lam[j] >= -(tol * c->kkt_scale[rows[j]]))) {
-            return 0;
+            ok = 0;
+            if (UQH_EMPC_EARLY_EXIT) {
+                return 0;
+            }
         }
         mask &= ~((uint64_t)1 << rows[j]);
     }
@@ -764,11 +783,14 @@ static int uqh_empc_certified(const uqh_empc_controller *c, const uint8_t *rows,
                 x += row[rows[j]] * lam[j];
             }
             if (!(x >= -(tol * c->kkt_scale[i]))) {
-                return 0;
+                ok = 0;
+                if (UQH_EMPC_EARLY_EXIT) {
+                    return 0;
+                }
             }
         }
     }
-    return 1;
+    return ok;
 }
 
 /* du0 = Z [t; 1] - K_(:,A) lambda. */
@@ -795,6 +817,14 @@ static int32_t uqh_empc_kkt(const uqh_empc_controller *c, const double *t, doubl
     const uint8_t *rows;
     int32_t k, h, next, lo, hi, e, i, g;
     uint64_t mask;
+#ifdef UQH_EMPC_EXHAUSTIVE
+    double worst_lam[UQH_EMPC_MAX_ACTIVE] = {0};
+    const uint8_t *worst_rows = NULL;
+    int32_t worst_k = -1, worst_set = 0;
+    for (i = 0; i < UQH_EMPC_MAX_ACTIVE; ++i) {
+        lam[i] = 0.0; /* a candidate whose pivot fails leaves its multipliers unset */
+    }
+#endif
     const int32_t leaf = UQH_EMPC_WALK_DOUBLE(c, t);
     if (leaf < 0) {
         return leaf;
@@ -843,13 +873,29 @@ static int32_t uqh_empc_kkt(const uqh_empc_controller *c, const double *t, doubl
                     return UQH_EMPC_BAD; /* a set's rows are among its list's */
                 }
             }
-            if (uqh_empc_kkt_solve(c, rows, k, r, lam) && uqh_empc_certified(c, rows, k, lam, r, mask)) {
+            if (uqh_empc_kkt_solve(c, rows, k, r, lam) && uqh_empc_certified(c, rows, k, lam, r, mask) &&
+                UQH_EMPC_EARLY_EXIT) {
                 uqh_empc_kkt_move(c, rows, k, lam, t, out);
                 return s;
             }
+#ifdef UQH_EMPC_EXHAUSTIVE
+            if (k >= worst_k) { /* the largest candidate: the dearest move */
+                worst_k = k;
+                worst_rows = rows;
+                worst_set = s;
+                for (i = 0; i < k; ++i) {
+                    worst_lam[i] = lam[i];
+                }
+            }
+#endif
         }
     }
+#ifdef UQH_EMPC_EXHAUSTIVE
+    uqh_empc_kkt_move(c, worst_rows, worst_k, worst_lam, t, out); /* every candidate checked: the dearest move */
+    return worst_set;
+#else
     return -UQH_EMPC_STATUS_UNCERTIFIED;
+#endif
 }
 
 /* ---- symmetry ------------------------------------------------------------------------ */
@@ -870,6 +916,28 @@ static int32_t uqh_empc_canonical(const uqh_empc_controller *s, const uqh_empc_r
     }
     for (e = 1; e < s->n_elements; ++e) {
         const uqh_empc_element *g = s->elements + e;
+#ifdef UQH_EMPC_EXHAUSTIVE
+        /* every key compared and the image's keys formed, for every element: the dearest mapping */
+        uqh_empc_real image[UQH_EMPC_MAX_THETA];
+        int decided = 0, better = 0;
+        for (j = 0; j < s->n_keys; ++j) {
+            const int32_t k = s->keys[j];
+            if ((uint32_t)g->perm[k] >= (uint32_t)n) {
+                return -1;
+            }
+            image[j] = (uqh_empc_real)g->sign[k] * t[g->perm[k]];
+            if (!decided && image[j] != keys[j]) {
+                decided = 1;
+                better = image[j] > keys[j];
+            }
+        }
+        if (better) {
+            best = e;
+            for (j = 0; j < s->n_keys; ++j) {
+                keys[j] = image[j];
+            }
+        }
+#else
         for (j = 0; j < s->n_keys; ++j) {
             const int32_t k = s->keys[j];
             uqh_empc_real v;
@@ -888,6 +956,7 @@ static int32_t uqh_empc_canonical(const uqh_empc_controller *s, const uqh_empc_r
                 break;
             }
         }
+#endif
     }
     if (best == 0) {
         for (i = 0; i < n; ++i) {

@@ -295,3 +295,33 @@ def test_a_build_off_the_pinned_kernels_is_named(monkeypatch):
     assert environment.unpinned_note({}) is None and environment.unpinned_note(None) is None
     monkeypatch.setattr(environment, "_pinned_core", lambda: None)
     assert environment.unpinned_note({"blas_kernels": {"numpy": "SkylakeX"}}) is None
+
+
+def test_info_names_each_controllers_group_and_worst_cases(symmetric_set):
+    data = json.loads(run("info", "--tables", str(symmetric_set), "--json").stdout)
+    rows = {r["controller"]: r for r in data["controllers"]}
+    assert rows["attitude-1"]["stabiliser"] == 16 and rows["attitude-6"]["stabiliser"] == 2
+    assert rows["attitude-7"]["representative"] == "attitude-6" and rows["attitude-7"]["regions"] == 0
+    tables = load_tables(symmetric_set)
+    for name, row in rows.items():
+        loop, mode = name.split("-")
+        entry = tables.manifest_entry(loop, int(mode))
+        if row["representative"] == name:
+            assert set(row["worst_case_flops"]) == {"laws", "active-set"}
+            assert row["worst_case_flops"] == entry["worst_case_flops"] and all(v > 0 for v in row["worst_case_flops"].values())
+            assert row["active_set_bytes_float"] > 0 and row["embedded_bytes_float"] > 0
+        else:
+            assert row["worst_case_flops"] == {} and row["active_set_bytes_float"] == row["embedded_bytes_float"] > 0
+    human = run("info", "--tables", str(symmetric_set)).stdout
+    assert "= attitude-6" in human and "stab 16" in human
+
+
+def test_symmetry_off_stores_every_mode_on_its_whole_box(tmp_path):
+    out = tmp_path / "off"
+    result = run("build-tables", "--config", str(SMALL), "--out", str(out), "--symmetry", "off", "--jobs", "1", *FAST)
+    assert result.returncode == 0, result.stderr
+    manifest = load_tables(out).manifest
+    assert manifest["symmetry"]["enabled"] is False and manifest["build"]["symmetry"] is False
+    for entry in manifest["controllers"]:
+        assert entry["representative"] == entry["mode"] and entry["domain"] is None
+    one_line_error(run("build-tables", "--config", str(SMALL), "--out", str(out), "--symmetry", "maybe"), "--symmetry")

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from mpt import table_contract as contract
 from uqh_empc.export_c import law_scale  # noqa: F401  (re-exported for the test modules)
 from uqh_empc.runtime.native import AVX_LANES_FLAGS
 from uqh_empc.runtime.tableformat import LIST_LEAF
@@ -233,6 +234,9 @@ def reference_scalar(table, theta, lanes: int = 1) -> tuple[int, list[float], li
     limit = 1.0 + table.box_tolerance
     if any(not (-limit <= x <= limit) for x in t):
         return -2, [], [], -1
+    d = table.domain  # the fundamental domain: the lexicographically largest image of t (exact)
+    e = contract.canonical_element(np.array(t), d.keys, d.theta_perm, d.theta_sign)
+    t = [float(d.theta_sign[e, i]) * t[int(d.theta_perm[e, i])] for i in range(n)]
 
     def dot(row: list[float]) -> float:
         return lane_sum([row[i] * t[i] for i in range(n)], lanes)
@@ -268,7 +272,11 @@ def reference_scalar(table, theta, lanes: int = 1) -> tuple[int, list[float], li
         row = a["laws"][int(a["law_offsets"][j]) + law].tolist()
         du0.append(dot(row) + row[n])
         laws.append(law)
-    return int(np.dot(laws, radix(table))), du0, laws, region
+    back = [0.0] * table.n_u  # the move at t before the domain map: du0[u_perm[j]] = u_sign[j] * du0_D[j]
+    for j in range(table.n_u):
+        back[int(d.u_perm[e, j])] = float(d.u_sign[e, j]) * du0[j]
+    index = int(np.dot(laws, radix(table)))
+    return (index * d.order + e if d.order > 1 else index), back, laws, region
 
 
 def _dot_gather(M: np.ndarray, rows: np.ndarray, t: np.ndarray, points: np.ndarray, lanes: int) -> np.ndarray:
@@ -336,6 +344,12 @@ def reference_ordered(table, theta: np.ndarray, chunk: int = 20_000, lanes: int 
     ``margin`` the smallest margin of the point location's decisions: |a't - c| of the splits
     on the path and, at a list leaf, that of :func:`_pick_lists` (inf when there is none).
     """
+    if hasattr(table, "representative"):  # a mapped mode: its representative's at T^-1 theta, du0 mapped by P
+        theta = np.asarray(theta, dtype=np.float64)
+        rep = np.empty_like(theta)
+        rep[:, table.theta_perm[0]] = theta * table.theta_sign[0]
+        result, du0, laws, region, margin = reference_ordered(table.representative, rep, chunk, lanes)
+        return result, du0[:, table.u_perm[0]] * table.u_sign[0], laws, region, margin
     a = table.arrays
     theta = np.asarray(theta, dtype=np.float64)
     P, n = theta.shape
@@ -352,7 +366,7 @@ def reference_ordered(table, theta: np.ndarray, chunk: int = 20_000, lanes: int 
     result[~finite] = -3
     result[finite & ~inside] = -2
     ok = np.flatnonzero(inside)
-    tt = t[ok]
+    tt, element = table.domain.into(t[ok])  # the exact map into the fundamental domain
     node = np.zeros(ok.size, dtype=np.int64)
     for _ in range(int(a["tree_depth"][0])):
         h = a["node_hp"][node].astype(np.int64)
@@ -378,4 +392,8 @@ def reference_ordered(table, theta: np.ndarray, chunk: int = 20_000, lanes: int 
         du0[ok, j] = _dot_gather(a["laws"], rows, tt, all_points, lanes) + a["laws"][rows, n]
         laws[ok, j] = law
     result[ok] = laws[ok] @ radix(table)
+    d = table.domain
+    if d.order > 1:
+        du0[ok] = d.back(du0[ok], element)
+        result[ok] = result[ok] * d.order + element
     return result, du0, laws, region, margin

@@ -38,7 +38,10 @@ SHRINK = 0.02
 
 
 def _controllers(table_set):
-    return [table_set.controller(loop, mode) for loop, mode in table_set.controllers]
+    """The stored controllers (a mapped one's C descriptor evaluates its representative's tables:
+    tests/runtime/test_symmetric_tables.py)."""
+    tables = [table_set.controller(loop, mode) for loop, mode in table_set.controllers]
+    return [t for t in tables if not hasattr(t, "representative")]
 
 
 def _rng(table, salt: int = 0) -> np.random.Generator:
@@ -77,9 +80,12 @@ def _expected_status(ev) -> np.ndarray:
 
 def _numpy(table, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The numpy evaluator on in-box parameters: (region, law index, du0), as ``evaluate`` computes them."""
-    t = table.unit(theta)
+    t, e = table.domain.into(table.unit(theta))
     region = table.walk(t)
-    return region, table.arrays["region_law"][region].astype(np.int64) @ radix(table), table.laws_at(region, t)
+    law = table.arrays["region_law"][region].astype(np.int64) @ radix(table)
+    if table.domain.order > 1:
+        law = law * table.domain.order + e
+    return region, law, table.domain.back(table.laws_at(region, t), e)
 
 
 @pytest.fixture(scope="session")
@@ -171,10 +177,12 @@ def _near_axis_splits(table, rng: np.random.Generator, count: int) -> np.ndarray
     two beside it): uniform samples, each moved onto the threshold of a random axis split of its
     path (the splits before it may then decide otherwise; most do not)."""
     a = table.arrays
+    d = table.domain  # the walk is in the fundamental domain: t_D = g_e t, and theta follows from t_D
     axes, rows = table.tree_axes(), a["tree_hp"]
     theta = sample_box(table, rng, count)
     for p in range(count):
-        t, k, on_path = table.unit(theta[p]), 0, []
+        t_d, e = d.into(table.unit(theta[p : p + 1]))
+        t, k, on_path = t_d[0], 0, []
         while a["node_hp"][k] >= 0:
             h = int(a["node_hp"][k])
             on_path += [h] if axes[h] >= 0 else []
@@ -182,8 +190,9 @@ def _near_axis_splits(table, rng: np.random.Generator, count: int) -> np.ndarray
         if on_path:
             h = on_path[rng.integers(len(on_path))]
             i = int(axes[h])
-            x = a["center"][i] + rows[h, -1] / a["inv_scale"][i]
-            theta[p, i] = np.clip(x + rng.integers(-2, 3) * np.spacing(x), a["theta_lo"][i], a["theta_hi"][i])
+            j, sign = int(d.theta_perm[e[0], i]), float(d.theta_sign[e[0], i])  # (g t)_i = sign * t_j
+            x = a["center"][j] + sign * rows[h, -1] / a["inv_scale"][j]
+            theta[p, j] = np.clip(x + rng.integers(-2, 3) * np.spacing(x), a["theta_lo"][j], a["theta_hi"][j])
     return theta
 
 
@@ -250,7 +259,8 @@ def test_pass_two_takes_the_least_violated_region(table_set, clibs):
     their list: the C runtime takes the least violated one (first of ties), as the numpy evaluator does."""
     lib = clibs("double").lib
     for table in _controllers(table_set):
-        shrunk = ControllerTable(table.loop, table.mode, table.arrays, table.box_tolerance, table.file, -SHRINK)
+        shrunk = ControllerTable(table.loop, table.mode, table.arrays, table.box_tolerance, table.file, -SHRINK,
+                                 table.domain)  # fmt: skip
         theta = sample_box(table, _rng(table, 6), 3000)
         clone = lib.shim_clone_new(lib.shim_controller(0 if table.loop == "attitude" else 1, table.mode))
         try:
@@ -264,7 +274,7 @@ def test_pass_two_takes_the_least_violated_region(table_set, clibs):
             lib.shim_clone_free(clone)
         pass_two = margin == 0
         assert 0.05 * theta.shape[0] < np.count_nonzero(pass_two) < theta.shape[0], f"{table.loop}-{table.mode}"
-        t = shrunk.unit(theta)
+        t = shrunk.domain.into(shrunk.unit(theta))[0]
         for p in np.flatnonzero(np_region != result):  # only at a near tie of the least violations
             assert abs(shrunk.violation(int(np_region[p]), t[p]) - shrunk.violation(int(result[p]), t[p])) <= ROUNDING
 

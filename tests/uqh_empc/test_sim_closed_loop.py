@@ -239,3 +239,26 @@ def test_explicit_matches_online(name, seed):
 @pytest.mark.parametrize("name", ["S2", "S3", "S5-lit", "S5-stress"])
 def test_explicit_matches_online_other_scenarios(name):
     check_explicit_matches_online(name, 0)
+
+
+ACTIVE_SET_STATE_TOL = 1e-9
+"""Largest state difference (rad, m) between the explicit controller on the active-set tables and
+the online one over a whole run (issue 23: "as today"; the laws tables give the same)."""
+
+
+@functools.lru_cache(maxsize=None)
+def run_active_set(name: str, seed: int):
+    from uqh_empc.runtime import load_tables
+    from uqh_empc.table_cache import seed_tables
+
+    return simulate(name, "explicit", seed=seed, tables=load_tables(seed_tables(), "active-set"))
+
+
+@pytest.mark.seedset
+@pytest.mark.parametrize("name", ["S1", "S2", "S3", "S4", "S5"])
+def test_active_set_tables_match_the_online_controller(name):
+    """S1-S5 with the active-set tables: the states equal the online controller's within 1e-9 and the
+    attitude modes are the same at every tick (no tie is met at this tolerance)."""
+    explicit, online = run_active_set(name, 0).log, run(name, 0)[0].log
+    assert np.max(np.abs(explicit.x[:, :8] - online.x[:, :8])) <= ACTIVE_SET_STATE_TOL
+    assert np.array_equal(explicit.mode_att, online.mode_att) and np.array_equal(explicit.mode_alt, online.mode_alt)
