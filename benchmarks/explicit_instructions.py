@@ -67,8 +67,11 @@ def build_harness(export_dir: Path, precision: str = "double", extra_flags: tupl
 
 
 def explicit_counts(export_dir: Path, loop: str, mode: int, theta: np.ndarray, precision: str = "double",
-                    extra_flags: tuple[str, ...] = (), count: bool = True) -> dict:  # fmt: skip
+                    extra_flags: tuple[str, ...] = (), count: bool = True, exhaustive: bool = False) -> dict:  # fmt: skip
     """The exported C first move of ``(loop, mode)`` at each parameter of ``theta``, counted.
+
+    ``exhaustive`` (with ``-DUQH_EMPC_MEASURE`` among ``extra_flags``) runs every evaluation
+    exhaustively (``uqh_empc_exhaustive``): its counts are the dearest work of the leaf reached.
 
     Returns
     -------
@@ -85,13 +88,14 @@ def explicit_counts(export_dir: Path, loop: str, mode: int, theta: np.ndarray, p
             fh.write(np.array(theta.shape, dtype=np.int32).tobytes() + theta.tobytes())
         cmd = [str(exe), str(0 if loop == "attitude" else 1), str(mode), str(tmp / "samples.bin")]
         t0 = time.perf_counter()
-        _run([*cmd, str(tmp / "native.bin")])
+        tail = ["--exhaustive"] if exhaustive else []
+        _run([*cmd, str(tmp / "native.bin"), *tail])
         native_seconds = time.perf_counter() - t0
         out = np.fromfile(tmp / "native.bin").reshape(len(theta), -1)
         instructions = overhead = callgrind_seconds = None
         if count:
             t0 = time.perf_counter()
-            totals = _callgrind_totals([*cmd, str(tmp / "callgrind.bin"), "--calibrate", str(CALIBRATION)],
+            totals = _callgrind_totals([*cmd, str(tmp / "callgrind.bin"), "--calibrate", str(CALIBRATION), *tail],
                                        tmp / "profile.fifo", tmp / "valgrind.log")  # fmt: skip
             callgrind_seconds = time.perf_counter() - t0
             if len(totals) != CALIBRATION + len(theta) + 1:

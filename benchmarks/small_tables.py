@@ -8,11 +8,15 @@ For every stored controller of a table set (the symmetric seed set by default):
   laws in both layouts;
 - **bound**: the static worst case of one first move in floating-point operations (the
   manifest's ``worst_case_flops``, :func:`mpt.table_contract.worst_case_flops`), and in
-  instructions: the runtime built with ``-DUQH_EMPC_EXHAUSTIVE`` (every candidate of a list
-  checked in full, none accepted early, the domain map comparing every key) evaluated at one
-  point of every leaf the fundamental domain reaches (:func:`leaf_points`), counted by callgrind;
-  the largest of these is the static instruction bound (an evaluation ending in a leaf executes a
-  prefix of that leaf's exhaustive work; checked against every sampled evaluation);
+  instructions: the runtime built with ``-DUQH_EMPC_MEASURE`` and run exhaustively
+  (``uqh_empc_exhaustive``: every candidate of a list checked in full, none accepted early, the
+  domain map comparing every key) at one point of every leaf the fundamental domain reaches
+  (:func:`leaf_points`), counted by callgrind. In that build an evaluation ending in a leaf
+  executes at most its leaf's exhaustive instructions (the same compiled code, the early exits
+  runtime decisions), which is checked on every sample (``within``); the largest over the leaves
+  is the static instruction bound. The production build (no ``UQH_EMPC_MEASURE``) is what the
+  medians and maxima below count; it runs a few instructions fewer per decision (0.98-1.0 of the
+  measurement build's counts);
 - **instructions**: callgrind counts of ``uqh_empc_evaluate`` per sample
   (:mod:`explicit_instructions`) and of DAQP's C solve (:mod:`daqp_instructions`, warm start,
   primal_tol 1e-12 / dual_tol 1e-14) on the same uniform samples of the mode's box: medians and
@@ -46,6 +50,8 @@ from uqh_empc.export_c import export_c  # noqa: E402
 from uqh_empc.runtime import load_tables  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
+MEASURE = ("-DUQH_EMPC_MEASURE",)
+"""The measurement build: the same code with the early exits as runtime decisions."""
 
 
 def compiled_bytes(tables, representation: str, layout: str = "compact") -> dict[str, int]:
@@ -136,17 +142,18 @@ def main(argv: list[str] | None = None) -> dict:
             with tempfile.TemporaryDirectory(prefix="small-tables-export-") as export:
                 export_c(sets[rep], export, "double")
                 r = explicit_counts(Path(export), loop, mode, theta)
+                measured = explicit_counts(Path(export), loop, mode, theta, extra_flags=MEASURE)["instructions"]
                 points = leaf_points(table, np.random.default_rng(args.seed + 7))
                 leaves = np.array(sorted(points))
                 at = np.array([points[k] for k in leaves])
                 exhaustive = explicit_counts(Path(export), loop, mode, table.arrays["center"] + at / table.arrays["inv_scale"],
-                                             extra_flags=("-DUQH_EMPC_EXHAUSTIVE",))["instructions"]  # fmt: skip
+                                             extra_flags=MEASURE, exhaustive=True)["instructions"]  # fmt: skip
             ok = r["status"] == 0
             ref = table.evaluate(theta)
             err = float(np.max(np.abs(r["du0"][ok] - daqp["du0"][ok]) / (laws.arrays["u_max"] - laws.arrays["u_min"])))
             per_leaf = dict(zip(leaves.tolist(), exhaustive.tolist()))
             sample_leaves = table.walk_leaves(table.stored_unit(table.unit(theta))[1])
-            within = [ins <= per_leaf.get(int(k), np.inf) for ins, k in zip(r["instructions"], sample_leaves)]
+            within = [ins <= per_leaf.get(int(k), np.inf) for ins, k in zip(measured, sample_leaves)]
             bound = int(entry["worst_case_flops"][rep])
             ins = r["instructions"]
             static = int(exhaustive.max())
@@ -154,7 +161,8 @@ def main(argv: list[str] | None = None) -> dict:
                 "controller": name, "representation": rep, "bytes_float": sizes[(rep, "compact" if rep == "laws" else "fast")][name],
                 "bound_flops": bound, "bound_instructions": static, "leaves_reached": int(leaves.size),
                 "samples_within_their_leaf_bound": float(np.mean(within)),
-                "median": float(np.median(ins)), "max": int(ins.max()), "daqp_median": float(np.median(daqp["instructions"])),
+                "median": float(np.median(ins)), "max": int(ins.max()),
+                "measure_build_median": float(np.median(measured)), "measure_build_max": int(measured.max()), "daqp_median": float(np.median(daqp["instructions"])),
                 "daqp_max": int(daqp["instructions"].max()), "daqp_iterations_max": int(daqp["iterations"].max()),
                 "statuses_ok": bool(np.all(ok)), "max_err_vs_daqp": err,
                 "numpy_equal": bool(np.array_equal(r["status"], -ref.status.astype(int)) and np.all(ref.status == 0)),

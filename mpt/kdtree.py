@@ -66,12 +66,23 @@ class RegionTreeSettings:
         are not duplicated; one lying within the band goes left. A point within the band
         of such a region is then located in a neighbour, whose law agrees there within the
         law's Lipschitz constant times this tolerance (the optimiser is continuous).
+    long_list : int
+        After the tree is grown, a list leaf of more than this many regions is refined further by
+        any split whose larger child is smaller than the node, if that refinement (simulated
+        first) shortens its longest list while its lists hold at most ``refine_growth`` times the
+        node's regions in all, and if the leaf is longer than every long list that refinement
+        cannot shorten: the longest list is the main term of the worst case of a query, and
+        shortening a list shorter than it only costs memory. A fan of regions around a common
+        point (every cell containing the point meets them all) cannot be shortened.
+    refine_growth : float
     max_depth : int
     max_lp_iterations : int
     """
 
     leaf_size: int = 8
     progress: float = 0.8
+    long_list: int = 16
+    refine_growth: float = 8.0
     duplicate_weight: float = 0.5
     duplicate_min_regions: int = 256
     direction_cos: float = 0.99999
@@ -82,8 +93,11 @@ class RegionTreeSettings:
 
     def __post_init__(self) -> None:
         require_positive_ints(
-            self, ("leaf_size", "max_directions", "max_depth", "max_lp_iterations", "duplicate_min_regions")
+            self, ("leaf_size", "long_list", "max_directions", "max_depth", "max_lp_iterations", "duplicate_min_regions")
         )
+        g = self.refine_growth
+        if isinstance(g, bool) or not isinstance(g, (int, float)) or not (1.0 <= g <= 64.0):
+            raise ValueError(f"RegionTreeSettings.refine_growth must lie in [1, 64]; got {g!r}")
         if not (0.5 <= self.progress < 1.0):
             raise ValueError(f"RegionTreeSettings.progress must lie in [0.5, 1); got {self.progress!r}")
         w = self.duplicate_weight
@@ -277,6 +291,7 @@ def build_region_tree(reduced: ReducedPartition, settings: RegionTreeSettings | 
     n_rows = np.diff(reduced.region_offsets)
     clip = np.abs(dirs).sum(axis=1)
 
+    nodes = _NodeSplits(lo_all, hi_all, joint, settings)
     used: dict[tuple[int, float], int] = {}
     node_hp: list[int] = [LEAF]
     node_next: list[int] = [0]
@@ -284,40 +299,58 @@ def build_region_tree(reduced: ReducedPartition, settings: RegionTreeSettings | 
     list_regions: list[int] = []
     worst = depth_max = leaves = empty = 0
     depth_sum = 0.0
-    queue = deque([(0, 0, -clip, clip.copy(), np.arange(N))])
-    while queue:
-        node, depth, clo, chi, members = queue.popleft()
-        laws = np.unique(joint[members])
-        split = None
-        if laws.size > 1 and members.size > settings.leaf_size and depth < settings.max_depth:
-            split = _best_split(lo_all[members], hi_all[members], clo, chi, settings)
-        if split is None:
-            leaves += 1
-            depth_sum += depth
-            depth_max = max(depth_max, depth)
-            if laws.size <= 1:
-                empty += members.size == 0
-                node_hp[node], node_next[node] = LEAF, int(members[0]) if members.size else 0
-                worst = max(worst, depth)
-            else:
-                order = sorted(members.tolist(), key=lambda r: (-float(reduced.radii[r]), r))  # likelier first
-                node_hp[node], node_next[node] = LIST_LEAF, len(list_off) - 1
-                list_regions.extend(order)
-                list_off.append(len(list_regions))
-                worst = max(worst, depth + int(n_rows[members].sum()))
-            continue
-        d, c = split
-        h = used.setdefault((d, c), len(used))
-        left = len(node_hp)
-        node_hp[node], node_next[node] = h, left
-        node_hp += [LEAF, LEAF]
-        node_next += [0, 0]
-        lhi, rlo = chi.copy(), clo.copy()
-        lhi[d] = rlo[d] = c
-        right = hi_all[members, d] > c + settings.split_tolerance
-        to_left = (lo_all[members, d] < c - settings.split_tolerance) | ~right
-        queue.append((left, depth + 1, clo, lhi, members[to_left]))
-        queue.append((left + 1, depth + 1, rlo, chi, members[right]))
+
+    def leaf(node: int, depth: int, members: np.ndarray) -> None:
+        nonlocal worst, depth_max, leaves, empty, depth_sum
+        leaves += 1
+        depth_sum += depth
+        depth_max = max(depth_max, depth)
+        if np.unique(joint[members]).size <= 1:
+            empty += members.size == 0
+            node_hp[node], node_next[node] = LEAF, int(members[0]) if members.size else 0
+            worst = max(worst, depth)
+        else:
+            order = sorted(members.tolist(), key=lambda r: (-float(reduced.radii[r]), r))  # likelier first
+            node_hp[node], node_next[node] = LIST_LEAF, len(list_off) - 1
+            list_regions.extend(order)
+            list_off.append(len(list_regions))
+            worst = max(worst, depth + int(n_rows[members].sum()))
+
+    def grow(queue: deque, pending: list | None) -> None:
+        """Split the queued nodes breadth first; long lists go to ``pending`` (None: leaves)."""
+        while queue:
+            node, depth, clo, chi, members, deep = queue.popleft()
+            split, deeper = nodes.split(members, clo, chi, depth, deep)
+            if split is None:
+                if pending is not None and nodes.long(members, depth):
+                    pending.append((node, depth, clo, chi, members))
+                else:
+                    leaf(node, depth, members)
+                continue
+            d, c = split
+            h = used.setdefault((d, c), len(used))
+            left = len(node_hp)
+            node_hp[node], node_next[node] = h, left
+            node_hp.extend((LEAF, LEAF))
+            node_next.extend((0, 0))
+            (lm, lhi), (rm, rlo) = nodes.children(members, clo, chi, d, c)
+            queue.append((left, depth + 1, clo, lhi, lm, deeper))
+            queue.append((left + 1, depth + 1, rlo, chi, rm, deeper))
+
+    pending: list = []
+    grow(deque([(0, 0, -clip, clip.copy(), np.arange(N), False)]), pending)
+    # The long lists: those that refinement shortens are refined only if they are longer than every
+    # list that stays (the longest list bounds the query; shortening a shorter one only costs memory).
+    refines = [nodes.refines(m, clo, chi, depth) for _, depth, clo, chi, m in pending]
+    kept = max((m.size for (*_, m), r in zip(pending, refines) if not r), default=0)
+    refine = deque()
+    for (node, depth, clo, chi, members), r in zip(pending, refines):
+        if r and members.size > kept:
+            refine.append((node, depth, clo, chi, members, True))
+        else:
+            leaf(node, depth, members)
+    refined = len(refine)
+    grow(refine, None)
     hps = np.zeros((len(used), n + 1))
     for (d, c), h in used.items():
         hps[h, :n], hps[h, n] = dirs[d], c
@@ -337,6 +370,7 @@ def build_region_tree(reduced: ReducedPartition, settings: RegionTreeSettings | 
         "lps": int(lp_stats[0]),
         "lp_failures": int(lp_stats[2]),
         "worst_case_tests": worst,
+        "refined_nodes": int(refined),
     }
     arrays = [
         hps, np.array(node_hp, dtype=np.int32), np.array(node_next, dtype=np.int32),
@@ -347,11 +381,68 @@ def build_region_tree(reduced: ReducedPartition, settings: RegionTreeSettings | 
     return RegionTree(*arrays, depth=depth_max, worst_case_tests=worst, stats=stats)
 
 
+class _NodeSplits:
+    """The split of a node (the rule of :func:`build_region_tree`) and the regions of its children."""
+
+    def __init__(self, lo: np.ndarray, hi: np.ndarray, joint: np.ndarray, settings: RegionTreeSettings):
+        self.lo, self.hi, self.joint, self.settings = lo, hi, joint, settings
+
+    def children(self, members: np.ndarray, clo: np.ndarray, chi: np.ndarray, d: int, c: float):
+        """``((left members, left upper ends), (right members, right lower ends))`` of ``d' t <= c``."""
+        tol = self.settings.split_tolerance
+        lhi, rlo = chi.copy(), clo.copy()
+        lhi[d] = rlo[d] = c
+        right = self.hi[members, d] > c + tol
+        to_left = (self.lo[members, d] < c - tol) | ~right
+        return (members[to_left], lhi), (members[right], rlo)
+
+    def split(self, members: np.ndarray, clo: np.ndarray, chi: np.ndarray, depth: int, deep: bool):
+        """``(split or None, deep)``: the node's ``(direction, threshold)`` and whether its children
+        are refined by any progress (``settings.long_list``)."""
+        st = self.settings
+        k = members.size
+        if k <= st.leaf_size or depth >= st.max_depth or np.unique(self.joint[members]).size <= 1:
+            return None, False
+        lo, hi = self.lo[members], self.hi[members]
+        split = _best_split(lo, hi, clo, chi, st)
+        if split is not None or not deep or k <= st.long_list:
+            return split, deep and split is not None
+        split = _best_split(lo, hi, clo, chi, st, progress=(k - 0.5) / k)
+        return split, split is not None
+
+    def long(self, members: np.ndarray, depth: int) -> bool:
+        """Whether a node that the rule leaves a list leaf is long enough to refine."""
+        st = self.settings
+        return members.size > st.long_list and depth < st.max_depth and np.unique(self.joint[members]).size > 1
+
+    def refines(self, members: np.ndarray, clo: np.ndarray, chi: np.ndarray, depth: int) -> bool:
+        """Whether refining the node (any progress) shortens its longest list within ``refine_growth``
+        times its regions in all lists (simulated; given up as soon as either fails)."""
+        k = members.size
+        budget = self.settings.refine_growth * k
+        entries = longest = 0
+        stack = [(members, clo, chi, depth, True)]
+        while stack:
+            m, lo, hi, dep, deep = stack.pop()
+            split, deeper = self.split(m, lo, hi, dep, deep)
+            if split is None:
+                if np.unique(self.joint[m]).size > 1:
+                    entries += m.size
+                    longest = max(longest, m.size)
+                if entries > budget or longest >= k:
+                    return False
+                continue
+            (lm, lhi), (rm, rlo) = self.children(m, lo, hi, *split)
+            stack += [(lm, lo, lhi, dep + 1, deeper), (rm, rlo, hi, dep + 1, deeper)]
+        return True
+
+
 MAX_THRESHOLDS = 48
 """Candidate thresholds per direction at a node with many regions (quantiles of the upper ends)."""
 
 
-def _best_split(lo: np.ndarray, hi: np.ndarray, clo: np.ndarray, chi: np.ndarray, settings: RegionTreeSettings):
+def _best_split(lo: np.ndarray, hi: np.ndarray, clo: np.ndarray, chi: np.ndarray, settings: RegionTreeSettings,
+                progress: float | None = None):
     """The direction and threshold minimising the larger child, duplicates penalised at large nodes.
 
     Thresholds are the upper ends of the regions' intervals inside the cell (at most
@@ -379,7 +470,7 @@ def _best_split(lo: np.ndarray, hi: np.ndarray, clo: np.ndarray, chi: np.ndarray
     weight = settings.duplicate_weight if k > settings.duplicate_min_regions else 0.0
     # integer keys (exact ties): score scaled by 2 (weights are multiples of 1/2) then duplicates
     key = np.rint(2.0 * (larger + weight * (n_left + n_right - k))).astype(np.int64) * (2 * k + 1) + (n_left + n_right)
-    ok = (cand > clo) & (cand < chi) & (larger <= settings.progress * k)
+    ok = (cand > clo) & (cand < chi) & (larger <= (settings.progress if progress is None else progress) * k)
     key = np.where(ok, key, np.iinfo(np.int64).max)
     i, d = np.unravel_index(int(np.argmin(key)), key.shape)
     if not ok[i, d]:

@@ -23,13 +23,17 @@ typedef char uqh_empc_int_holds_int32[(sizeof(int) >= sizeof(int32_t)) ? 1 : -1]
 
 #define UQH_EMPC_BAD (-UQH_EMPC_STATUS_BAD_TABLE)
 
-/* UQH_EMPC_EXHAUSTIVE: a measurement build, never for control. Every candidate of a list is
- * checked in full (no test stops at its first failure) and none is accepted early: a laws list
- * always goes on to pass 2, an active-set list returns the last candidate's move after checking
- * them all. An evaluation then executes the static worst case of its leaf (the instructions of any
- * evaluation ending in that leaf are a prefix of these), which benchmarks/small_tables.py counts. */
-#ifdef UQH_EMPC_EXHAUSTIVE
-#define UQH_EMPC_EARLY_EXIT 0
+/* UQH_EMPC_MEASURE: a measurement build, never for control. It defines the global
+ * uqh_empc_exhaustive (uqh_empc.h); while it is nonzero every candidate of a list is checked in
+ * full (no test stops at its first failure) and none is accepted early: a laws list always goes on
+ * to pass 2, an active-set list returns the largest candidate's move after checking them all, and
+ * the domain map compares every key of every element and maps through the element it picks. The
+ * same compiled code runs both ways (the early exits are runtime decisions of this build), so in
+ * this build an evaluation ending in a leaf executes at most the instructions of an exhaustive
+ * evaluation in that leaf: benchmarks/small_tables.py counts these as the static bound. */
+#ifdef UQH_EMPC_MEASURE
+int uqh_empc_exhaustive = 0;
+#define UQH_EMPC_EARLY_EXIT (!uqh_empc_exhaustive)
 #else
 #define UQH_EMPC_EARLY_EXIT 1
 #endif
@@ -704,6 +708,27 @@ static double uqh_empc_dot_double(const double *a, const double *t, int32_t n)
     return s;
 }
 
+/* The rows of set s of a list whose rows are mask (bits below n_rows): 1, or 0 unless s is a set of
+ * at most UQH_EMPC_MAX_ACTIVE rows, all of the list's (their order, checked by uqh_empc_check, only
+ * matters to the arithmetic: a repeated row fails the solve's pivot test). */
+static int uqh_empc_set_of_list(const uqh_empc_controller *c, int32_t s, uint64_t mask, const uint8_t **rows,
+                                int32_t *k)
+{
+    int32_t lo, hi, i;
+    if (s < 0 || s >= c->n_sets || !uqh_empc_span(c->set_offsets, s, c->len_set_rows, &lo, &hi) ||
+        hi - lo > UQH_EMPC_MAX_ACTIVE) {
+        return 0;
+    }
+    for (i = lo; i < hi; ++i) {
+        if (c->set_rows[i] >= (uint32_t)c->n_rows || !((mask >> c->set_rows[i]) & 1u)) {
+            return 0;
+        }
+    }
+    *rows = c->set_rows + lo;
+    *k = hi - lo;
+    return 1;
+}
+
 /* r_i = R_i . [t; 1] of row i. */
 static double uqh_empc_residual(const uqh_empc_controller *c, int32_t i, const double *t)
 {
@@ -757,14 +782,16 @@ static int uqh_empc_kkt_solve(const uqh_empc_controller *c, const uint8_t *rows,
     return 1;
 }
 
-/* Whether the multipliers and the slacks of the rows of mask (other than the set's) are all at
- * least -kkt_tol * kkt_scale[row]: the KKT conditions of the QP restricted to the list's rows. */
+/* Whether the multipliers and the slacks of the list's rows idx[0..u) (ascending; those of the set
+ * itself skipped) are all at least -kkt_tol * kkt_scale[row]: the KKT conditions of the QP
+ * restricted to the list's rows. */
 static int uqh_empc_certified(const uqh_empc_controller *c, const uint8_t *rows, int32_t k, const double *lam,
-                              const double *r, uint64_t mask)
+                              const double *r, const uint8_t *idx, int32_t u)
 {
     const double tol = c->kkt_tol;
     const size_t m = (size_t)c->n_rows;
-    int32_t j, i;
+    uint64_t in_set = 0;
+    int32_t j, p;
     int ok = 1;
     for (j = 0; j < k; ++j) {
         if (!(lam[j] >= -(tol * c->kkt_scale[rows[j]]))) {
@@ -773,10 +800,11 @@ static int uqh_empc_certified(const uqh_empc_controller *c, const uint8_t *rows,
                 return 0;
             }
         }
-        mask &= ~((uint64_t)1 << rows[j]);
+        in_set |= (uint64_t)1 << rows[j];
     }
-    for (i = 0; mask != 0 && i < c->n_rows; ++i, mask >>= 1) {
-        if (mask & 1u) {
+    for (p = 0; p < u; ++p) {
+        const int32_t i = idx[p];
+        if (!((in_set >> i) & 1u)) {
             double x = r[i];
             const double *row = c->kkt_m + (size_t)i * m;
             for (j = 0; j < k; ++j) {
@@ -814,17 +842,18 @@ static void uqh_empc_kkt_move(const uqh_empc_controller *c, const uint8_t *rows,
 static int32_t uqh_empc_kkt(const uqh_empc_controller *c, const double *t, double *out)
 {
     double r[UQH_EMPC_MAX_ROWS], lam[UQH_EMPC_MAX_ACTIVE];
+    uint8_t idx[UQH_EMPC_MAX_ROWS];
     const uint8_t *rows;
-    int32_t k, h, next, lo, hi, e, i, g;
+    int32_t k, h, next, lo, hi, e, i, g, u;
     uint64_t mask;
-#ifdef UQH_EMPC_EXHAUSTIVE
-    double worst_lam[UQH_EMPC_MAX_ACTIVE] = {0};
+    double worst_lam[UQH_EMPC_MAX_ACTIVE];
     const uint8_t *worst_rows = NULL;
     int32_t worst_k = -1, worst_set = 0;
-    for (i = 0; i < UQH_EMPC_MAX_ACTIVE; ++i) {
-        lam[i] = 0.0; /* a candidate whose pivot fails leaves its multipliers unset */
+    if (!UQH_EMPC_EARLY_EXIT) {
+        for (i = 0; i < UQH_EMPC_MAX_ACTIVE; ++i) {
+            lam[i] = 0.0; /* a candidate whose pivot fails leaves its multipliers unset */
+        }
     }
-#endif
     const int32_t leaf = UQH_EMPC_WALK_DOUBLE(c, t);
     if (leaf < 0) {
         return leaf;
@@ -853,9 +882,10 @@ static int32_t uqh_empc_kkt(const uqh_empc_controller *c, const double *t, doubl
     if (c->n_rows < 64 && (mask >> c->n_rows) != 0) {
         return UQH_EMPC_BAD;
     }
-    for (i = 0; i < c->n_rows; ++i) {
+    for (i = 0, u = 0; i < c->n_rows; ++i) { /* the list's rows, once: their residuals and indices */
         if ((mask >> i) & 1u) {
             r[i] = uqh_empc_residual(c, i, t);
+            idx[u++] = (uint8_t)i;
         }
     }
     for (e = lo; e < hi; ++e) {
@@ -865,21 +895,15 @@ static int32_t uqh_empc_kkt(const uqh_empc_controller *c, const double *t, doubl
             return UQH_EMPC_BAD;
         }
         for (; s < s_end; ++s) {
-            if (!uqh_empc_set(c, s, &rows, &k)) {
+            if (!uqh_empc_set_of_list(c, s, mask, &rows, &k)) {
                 return UQH_EMPC_BAD;
             }
-            for (i = 0; i < k; ++i) {
-                if (!((mask >> rows[i]) & 1u)) {
-                    return UQH_EMPC_BAD; /* a set's rows are among its list's */
-                }
-            }
-            if (uqh_empc_kkt_solve(c, rows, k, r, lam) && uqh_empc_certified(c, rows, k, lam, r, mask) &&
+            if (uqh_empc_kkt_solve(c, rows, k, r, lam) && uqh_empc_certified(c, rows, k, lam, r, idx, u) &&
                 UQH_EMPC_EARLY_EXIT) {
                 uqh_empc_kkt_move(c, rows, k, lam, t, out);
                 return s;
             }
-#ifdef UQH_EMPC_EXHAUSTIVE
-            if (k >= worst_k) { /* the largest candidate: the dearest move */
+            if (!UQH_EMPC_EARLY_EXIT && k >= worst_k) { /* the largest candidate: the dearest move */
                 worst_k = k;
                 worst_rows = rows;
                 worst_set = s;
@@ -887,15 +911,13 @@ static int32_t uqh_empc_kkt(const uqh_empc_controller *c, const double *t, doubl
                     worst_lam[i] = lam[i];
                 }
             }
-#endif
         }
     }
-#ifdef UQH_EMPC_EXHAUSTIVE
-    uqh_empc_kkt_move(c, worst_rows, worst_k, worst_lam, t, out); /* every candidate checked: the dearest move */
-    return worst_set;
-#else
+    if (!UQH_EMPC_EARLY_EXIT && worst_rows != NULL) {
+        uqh_empc_kkt_move(c, worst_rows, worst_k, worst_lam, t, out); /* every candidate checked: the dearest move */
+        return worst_set;
+    }
     return -UQH_EMPC_STATUS_UNCERTIFIED;
-#endif
 }
 
 /* ---- symmetry ------------------------------------------------------------------------ */
@@ -906,8 +928,8 @@ static int32_t uqh_empc_kkt(const uqh_empc_controller *c, const double *t, doubl
 static int32_t uqh_empc_canonical(const uqh_empc_controller *s, const uqh_empc_real *t, uqh_empc_real *out)
 {
     const int32_t n = s->n_theta;
-    uqh_empc_real keys[UQH_EMPC_MAX_THETA];
-    int32_t best = 0, e, j, i;
+    uqh_empc_real keys[UQH_EMPC_MAX_THETA], image[UQH_EMPC_MAX_THETA];
+    int32_t best = 0, e, j, i, q;
     for (j = 0; j < s->n_keys; ++j) {
         if ((uint32_t)s->keys[j] >= (uint32_t)n) {
             return -1;
@@ -916,28 +938,7 @@ static int32_t uqh_empc_canonical(const uqh_empc_controller *s, const uqh_empc_r
     }
     for (e = 1; e < s->n_elements; ++e) {
         const uqh_empc_element *g = s->elements + e;
-#ifdef UQH_EMPC_EXHAUSTIVE
-        /* every key compared and the image's keys formed, for every element: the dearest mapping */
-        uqh_empc_real image[UQH_EMPC_MAX_THETA];
-        int decided = 0, better = 0;
-        for (j = 0; j < s->n_keys; ++j) {
-            const int32_t k = s->keys[j];
-            if ((uint32_t)g->perm[k] >= (uint32_t)n) {
-                return -1;
-            }
-            image[j] = (uqh_empc_real)g->sign[k] * t[g->perm[k]];
-            if (!decided && image[j] != keys[j]) {
-                decided = 1;
-                better = image[j] > keys[j];
-            }
-        }
-        if (better) {
-            best = e;
-            for (j = 0; j < s->n_keys; ++j) {
-                keys[j] = image[j];
-            }
-        }
-#else
+        int decided = 0; /* +1: the image is larger at the first key that differs; -1 smaller */
         for (j = 0; j < s->n_keys; ++j) {
             const int32_t k = s->keys[j];
             uqh_empc_real v;
@@ -945,20 +946,24 @@ static int32_t uqh_empc_canonical(const uqh_empc_controller *s, const uqh_empc_r
                 return -1;
             }
             v = (uqh_empc_real)g->sign[k] * t[g->perm[k]];
-            if (v != keys[j]) {
-                if (v > keys[j]) {
-                    int32_t q;
-                    best = e;
-                    for (q = 0; q < s->n_keys; ++q) {
-                        keys[q] = (uqh_empc_real)g->sign[s->keys[q]] * t[g->perm[s->keys[q]]];
-                    }
+            if (decided == 0 && v != keys[j]) {
+                decided = v > keys[j] ? 1 : -1;
+                if (UQH_EMPC_EARLY_EXIT) {
+                    break;
                 }
-                break;
             }
         }
-#endif
+        if (decided > 0 || !UQH_EMPC_EARLY_EXIT) { /* the image's keys (measured: always formed) */
+            uqh_empc_real *dst = decided > 0 ? keys : image;
+            for (q = 0; q < s->n_keys; ++q) {
+                dst[q] = (uqh_empc_real)g->sign[s->keys[q]] * t[g->perm[s->keys[q]]];
+            }
+            if (decided > 0) {
+                best = e;
+            }
+        }
     }
-    if (best == 0) {
+    if (best == 0 && UQH_EMPC_EARLY_EXIT) {
         for (i = 0; i < n; ++i) {
             out[i] = t[i];
         }

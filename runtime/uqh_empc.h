@@ -362,6 +362,15 @@ int uqh_empc_attitude_mode(const uqh_empc_switching *s, uqh_empc_real phi_dot, u
  */
 int uqh_empc_altitude_mode(const uqh_empc_switching *s, uqh_empc_real phi, uqh_empc_real theta, int previous);
 
+#ifdef UQH_EMPC_MEASURE
+/**
+ * Measurement builds only (-DUQH_EMPC_MEASURE, never for control): nonzero makes every evaluation
+ * exhaustive (every candidate checked in full, none accepted early; the move returned is not the
+ * controller's). benchmarks/small_tables.py counts these evaluations as the static worst case.
+ */
+extern int uqh_empc_exhaustive;
+#endif
+
 #ifdef __cplusplus
 }
 #endif

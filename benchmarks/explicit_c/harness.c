@@ -2,7 +2,7 @@
  * The explicit first move of one controller of an exported table set, one sample after another,
  * for instruction counts (the counterpart of benchmarks/daqp_c/harness.c).
  *
- *   harness LOOP MODE SAMPLES OUT [--calibrate K]
+ *   harness LOOP MODE SAMPLES OUT [--calibrate K] [--exhaustive]
  *
  * LOOP is 0 (attitude) or 1 (altitude); MODE the mode number. Compiled with the runtime
  * (runtime/uqh_empc.c) and the files of `uqh-empc export-c` (uqh_empc_tables.h and every
@@ -10,7 +10,8 @@
  * the checks, the normalisation, the symmetry maps, the tree walk, the list and the move) runs
  * between CALLGRIND_ZERO_STATS and CALLGRIND_DUMP_STATS, so that under
  * `valgrind --tool=callgrind --combine-dumps=yes` part k of the profile holds exactly that work's
- * cost; --calibrate K first runs K empty brackets (their cost is the bracket's overhead). The
+ * cost; --calibrate K first runs K empty brackets (their cost is the bracket's overhead);
+ * --exhaustive (a build with -DUQH_EMPC_MEASURE) sets uqh_empc_exhaustive for every sample. The
  * conversion of theta to the compute precision happens outside the bracket.
  *
  * Files (native byte order):
@@ -75,13 +76,17 @@ int main(int argc, char **argv)
     uqh_empc_real t[UQH_EMPC_MAX_THETA];
     Eval e;
     if (argc < 5) {
-        die("usage", "harness LOOP MODE SAMPLES OUT [--calibrate K]");
+        die("usage", "harness LOOP MODE SAMPLES OUT [--calibrate K] [--exhaustive]");
     }
     loop = atoi(argv[1]);
     mode = atoi(argv[2]);
     for (i = 5; i < argc; ++i) {
         if (strcmp(argv[i], "--calibrate") == 0 && i + 1 < argc) {
             calibrate = atoi(argv[++i]);
+#ifdef UQH_EMPC_MEASURE
+        } else if (strcmp(argv[i], "--exhaustive") == 0) {
+            uqh_empc_exhaustive = 1;
+#endif
         } else {
             die("unknown option", argv[i]);
         }

@@ -527,6 +527,8 @@ def _set_files(table_set: TableSet, infos: list[ControllerExport], precision: st
         f"#define UQH_EMPC_TABLES_STORAGE_FLOAT {1 if precision == 'float' else 0}\n"
         f"/* fast: the lists' tested rows resolved (list_rows); compact: without them */\n"
         f'#define UQH_EMPC_TABLES_LAYOUT "{layout}"\n'
+        f"/* laws: half-spaces and affine laws; active-set: optimal active sets certified by a KKT solve */\n"
+        f'#define UQH_EMPC_TABLES_REPRESENTATION "{table_set.representation}"\n'
         f"#define UQH_EMPC_N_ATTITUDE_MODES {n_att}\n"
         f"#define UQH_EMPC_N_ALTITUDE_MODES {n_alt}\n"
         f"#define UQH_EMPC_TABLES_BYTES_DOUBLE {sum(i.bytes_double for i in infos)}\n"

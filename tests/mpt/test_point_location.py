@@ -140,6 +140,11 @@ def test_settings_validate_their_fields():
             RegionTreeSettings(duplicate_weight=bad)
     with pytest.raises(ValueError, match="duplicate_min_regions"):
         RegionTreeSettings(duplicate_min_regions=0)
+    with pytest.raises(ValueError, match="long_list"):
+        RegionTreeSettings(long_list=0)
+    for bad in (0.5, 65.0, True, "8"):
+        with pytest.raises(ValueError, match="refine_growth"):
+            RegionTreeSettings(refine_growth=bad)
     with pytest.raises(ValueError, match="leaf_size"):
         TreeSettings(leaf_size=True)
     with pytest.raises(TypeError, match="ReducedPartition"):
@@ -163,3 +168,40 @@ def test_a_split_is_taken_whenever_one_makes_progress():
     assert _best_split(lo, hi, -cell, cell, RegionTreeSettings()) == (1, -0.5)
     # without the progressive alternative no split is taken
     assert _best_split(lo[:, :1], hi[:, :1], -cell[:1], cell[:1], RegionTreeSettings()) is None
+
+
+@pytest.fixture(scope="module")
+def seed_altitude():
+    """The seed configuration's altitude mode 1 (its lists of up to 36 regions), reduced."""
+    mpc = pytest.importorskip("uqh_empc.mpc")
+    from uqh_empc.config import seed_config
+
+    qp, layout = mpc.condense(seed_config(), "altitude", 1)
+    part = mpt.solve_mpqp(qp)
+    return part, reduce_partition(part, slice(0, layout.n_u))
+
+
+def test_long_lists_are_refined_where_that_shortens_the_longest(seed_altitude, probe_points):
+    part, red = seed_altitude
+    off = build_region_tree(red, RegionTreeSettings(long_list=10**6))
+    tree = build_region_tree(red)  # long_list 16, refine_growth 8
+    lens = np.diff(tree.list_offsets)
+    assert tree.stats["refined_nodes"] >= 1 and tree.stats["list_length_max"] == lens.max()
+    assert 2 * lens.max() <= np.diff(off.list_offsets).max()  # measured 36 -> 17
+    # only leaves longer than long_list were refined, each within refine_growth times its regions
+    refined_extra = tree.stats["list_regions"] - off.stats["list_regions"]
+    assert 0 < refined_extra <= 8 * np.diff(off.list_offsets)[np.diff(off.list_offsets) > 16].sum()
+    assert tree.worst_case_tests < off.worst_case_tests
+    _assert_tree_shape(tree)
+    rng = np.random.default_rng(SEED)
+    _assert_tree_matches(tree, red, _samples(red, part, rng, probe_points=probe_points))
+    # a budget too small for any refinement leaves the tree as it was
+    same = build_region_tree(red, RegionTreeSettings(refine_growth=1.0))
+    assert same.stats["refined_nodes"] == 0 and np.array_equal(same.node_hp, off.node_hp)
+    assert np.array_equal(same.hyperplanes, off.hyperplanes)
+
+    def lists(t):  # the list of every list leaf, by node (lists are numbered in another order)
+        leaves = np.flatnonzero(t.node_hp == LIST_LEAF)
+        return [t.list_regions[t.list_offsets[g] : t.list_offsets[g + 1]].tolist() for g in t.node_next[leaves]]
+
+    assert lists(same) == lists(off)

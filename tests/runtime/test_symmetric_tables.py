@@ -138,6 +138,7 @@ def test_exported_files_replay_their_golden_vectors(sets, cc, tmp_path, represen
              "float": ["-DUQH_EMPC_STORAGE_FLOAT", "-DUQH_EMPC_USE_FLOAT"]}[precision]  # fmt: skip
     out = tmp_path / "c"
     export_c(sets[representation], out, "double" if precision == "double" else "float")
+    assert f'#define UQH_EMPC_TABLES_REPRESENTATION "{representation}"' in (out / "uqh_empc_tables.h").read_text()
     exe = tmp_path / "replay"
     run([cc, *STRICT, "-O1", *flags, f"-I{RUNTIME}", f"-I{out}", str(RUNTIME / "example" / "main.c"),
          str(RUNTIME / "uqh_empc.c"), *sorted(map(str, out.glob("uqh_empc_*.c"))), "-o", str(exe)])  # fmt: skip
