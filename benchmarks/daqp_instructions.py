@@ -120,7 +120,7 @@ def build_harness(cache_dir: Path | None = None) -> tuple[Path, str]:
     version = subprocess.run([cc, "--version"], capture_output=True, text=True).stdout.splitlines()[0]
     sources = [HARNESS, *sorted((csrc / "src").glob("*.c"))]
     key = hashlib.sha256("\0".join([version, *CFLAGS, DAQP_VERSION]).encode())
-    for path in sources:
+    for path in [*sources, HARNESS.parent.parent / "callgrind_bracket.h"]:
         key.update(path.read_bytes())
     exe = cache_dir / f"build-{key.hexdigest()[:16]}" / "harness"
     cmd = [cc, *CFLAGS, "-DHARNESS_REQUIRE_CALLGRIND", "-I", str(csrc / "include"), *map(str, sources), "-lm", "-o"]

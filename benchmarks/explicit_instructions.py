@@ -55,7 +55,7 @@ def build_harness(export_dir: Path, precision: str = "double", extra_flags: tupl
     flags = (*CFLAGS, *PRECISION_FLAGS[precision], *extra_flags, "-DHARNESS_REQUIRE_CALLGRIND")
     sources = [HARNESS, ROOT / "runtime" / "uqh_empc.c", *sorted(Path(export_dir).glob("uqh_empc_*.c"))]
     key = hashlib.sha256(" ".join(flags).encode())
-    for path in sources:
+    for path in [*sources, HARNESS.parent.parent / "callgrind_bracket.h", ROOT / "runtime" / "uqh_empc.h"]:
         key.update(path.read_bytes())
     exe = Path(export_dir) / f".harness-{key.hexdigest()[:16]}"
     if not exe.is_file():

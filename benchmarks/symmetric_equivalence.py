@@ -1,8 +1,8 @@
 """Issue 23 acceptance: the symmetric table set equals a ``--symmetry off`` build of the same
 configuration, per controller, in both representations.
 
-Every controller of both sets is evaluated at the same uniform samples of its box (numpy
-evaluators: the contract's reference); the first moves must agree within ``--tolerance`` (1e-12)
+Every controller of both sets is evaluated, in the same representation, at the same uniform
+samples of its box (numpy evaluators: the contract's reference); the first moves must agree within ``--tolerance`` (1e-12)
 of the input range, except at **facet ties**: samples within the facet tolerance
 (``mpt.Tolerances().facet``, 1e-8 in normalised units) of a facet of the region the full build
 locates them in, where two exact tables may take the two neighbours of a facet, whose laws agree
@@ -38,9 +38,11 @@ from uqh_empc.runtime import load_tables
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def compare(sym, full, loop: str, mode: int, samples: int, seed: int, tolerance: float, facet: float) -> dict:
-    """Differences of one controller at ``samples`` uniform parameters (see the module docstring)."""
+def compare(sym, full, geometry, loop: str, mode: int, samples: int, seed: int, tolerance: float, facet: float) -> dict:
+    """Differences of one controller at ``samples`` uniform parameters (see the module docstring);
+    ``geometry``: the full build's laws tables (the regions, for the facet ties)."""
     table, reference = sym.controller(loop, mode), full.controller(loop, mode)
+    regions_of = geometry.controller(loop, mode)
     lo, hi = table.arrays["theta_lo"], table.arrays["theta_hi"]
     theta = np.random.default_rng([seed, mode, len(loop)]).uniform(lo, hi, (samples, lo.size))
     got, want = table.evaluate(theta), reference.evaluate(theta)
@@ -51,9 +53,9 @@ def compare(sym, full, loop: str, mode: int, samples: int, seed: int, tolerance:
     beyond = np.flatnonzero(diff > tolerance)
     ties = []
     if beyond.size:
-        t = reference.unit(theta[beyond])
-        regions = reference.locate_regions(theta[beyond])
-        ties = [i for i, r, x in zip(beyond, regions, t) if r >= 0 and reference.violation(int(r), x) > -facet]
+        t = regions_of.unit(theta[beyond])
+        regions = regions_of.locate_regions(theta[beyond])
+        ties = [i for i, r, x in zip(beyond, regions, t) if r >= 0 and regions_of.violation(int(r), x) > -facet]
     failures = np.setdiff1d(beyond, ties)
     return {
         "controller": f"{loop}-{mode}", "representative": int(sym.manifest_entry(loop, mode)["representative"]),
@@ -77,15 +79,16 @@ def main(argv: list[str] | None = None) -> int:
     if not args.full.exists():  # the seed configuration's (another's: build it with --config first)
         subprocess.run([sys.executable, "-m", "uqh_empc.cli", "build-tables", "--symmetry", "off", "--out", str(args.full)],
                        check=True)  # fmt: skip
-    full = load_tables(args.full, "laws")
-    if full.manifest["config"] != load_tables(args.tables).manifest["config"]:
+    if load_tables(args.full).manifest["config"] != load_tables(args.tables).manifest["config"]:
         raise SystemExit(f"{args.full} was built from another configuration than {args.tables}")
     facet = mpt.Tolerances().facet
+    geometry = load_tables(args.full, "laws")
     rows = []
-    for rep in contract.REPRESENTATIONS:
-        sym = load_tables(args.tables, rep)
+    for rep in contract.REPRESENTATIONS:  # each representation against the full build's same one
+        sym, full = load_tables(args.tables, rep), load_tables(args.full, rep)
         for loop, mode in sym.controllers:
-            r = compare(sym, full, loop, mode, args.samples, args.seed, args.tolerance, facet) | {"representation": rep}
+            r = compare(sym, full, geometry, loop, mode, args.samples, args.seed, args.tolerance, facet)
+            r["representation"] = rep
             rows.append(r)
             print(f"{r['controller']:11s} {rep:10s} (stored: mode {r['representative']}) max {r['max_error']:.2e} "
                   f"(outside ties {r['max_error_outside_ties']:.2e}, p99 {r['p99']:.1e})  facet ties {r['facet_ties']}  "
@@ -93,7 +96,7 @@ def main(argv: list[str] | None = None) -> int:
     passed = all(r["failures"] == 0 and r["statuses_ok"] for r in rows)
     result = {
         "tables": str(args.tables), "sha256": load_tables(args.tables).sha256, "full": str(args.full),
-        "full_sha256": full.sha256, "samples": args.samples, "seed": args.seed, "tolerance": args.tolerance,
+        "full_sha256": geometry.sha256, "samples": args.samples, "seed": args.seed, "tolerance": args.tolerance,
         "facet_tolerance": facet, "machine": f"{platform.machine()} {platform.processor() or ''}".strip(),
         "passed": passed, "controllers": rows, "seconds": time.perf_counter() - t0,
     }  # fmt: skip

@@ -27,19 +27,24 @@ same contract:
     Candidates are optimal active sets. For active set ``A`` the first move follows from one
     small KKT solve (the scaled data of :func:`kkt_data`): ``r = R [t; 1]``,
     ``M_AA lambda = -r_A`` (an LDL' factorisation, no square root), ``s = r + M_{:,A} lambda``;
-    ``A`` is *certified* at ``t`` when every ``lambda_j >= -tol rho_j`` and every
-    ``s_i >= -tol rho_i`` over the list's rows ``U`` (``rho_i``, ``kkt_scale``: the largest
-    ``|r_i|`` over the box, the scale of row ``i``'s values and of their rounding errors) (``list_row_masks``: the union of its candidates' active sets): the KKT
-    conditions of the QP restricted to ``U``, whose optimum is the QP's wherever the QP's optimal
-    active set is one of the candidates (a row never active stays inactive when it is dropped,
-    and the optimum of a strictly convex QP is unique). The representation is evaluated in double
-    whatever the build's precision: an active set's Gram block can be nearly singular (nearly
-    parallel soft rows of successive prediction steps; condition numbers to 1e11 in the seed set),
-    which float arithmetic cannot certify. The first certified
-    candidate wins; when none is certified the evaluation returns :data:`UNCERTIFIED` (the
-    build proves this cannot happen in the box), never a move. A resolved leaf's move is
-    certified by the build instead (its active set's law is the first move law on the whole
-    cell). The move is ``du0 = Z [t; 1] - K_{:,A} lambda``.
+    The candidate's *violation* is ``w = max(0, max_j -lambda_j / rho_j, max_i -s_i / rho_i)`` over
+    its multipliers and the slacks of the list's other rows ``U`` (``list_row_masks``: the union
+    of its candidates' active sets; ``rho_i``, ``kkt_scale``: the largest ``|r_i|`` over the box,
+    the scale of row ``i``'s values and of their rounding errors). A candidate with ``w = 0``
+    (every computed multiplier and slack non-negative) satisfies the KKT conditions of the QP
+    restricted to ``U``, whose optimum is the QP's wherever the QP's optimal active set is one of
+    the candidates (a row never active stays inactive when it is dropped, and the optimum of a
+    strictly convex QP is unique): the first such candidate wins. Near a boundary between
+    regions rounding may leave every candidate slightly violated: then the least violated
+    candidate (the first of ties) wins if its violation is at most ``tol`` (``kkt_tolerance``,
+    the slack within which the build proves the right set always passes; a candidate exceeding it
+    at one condition is dropped there). The representation is evaluated in double whatever the
+    build's precision: an active set's Gram block can be nearly singular (nearly parallel soft
+    rows of successive prediction steps; condition numbers to 1e11 in the seed set), which float
+    arithmetic cannot certify. When no candidate is within ``tol`` the evaluation returns
+    :data:`UNCERTIFIED` (the build proves this cannot happen in the box), never a move. A
+    resolved leaf's move is certified by the build instead (its active set's law is the first
+    move law on the whole    cell). The move is ``du0 = Z [t; 1] - K_{:,A} lambda``.
 
 Symmetry: a stored table may serve the images of its controller under signed permutations
 (:mod:`mpt.symmetry`), and store only a fundamental domain of its own stabiliser: a point is
@@ -88,8 +93,10 @@ REPRESENTATIONS = ("laws", "active-set")
 """The table representations, in the order of their ``representation`` codes (0, 1)."""
 BOX_TOLERANCE = 1e-9
 """Default slack of the box check, in normalised units."""
-LIST_TOLERANCE = 1e-9
-"""Default slack of a list region's rows (laws), in normalised units."""
+LIST_TOLERANCE = 0.0
+"""Default slack of a list region's rows in pass 1 (laws), in normalised units: 0, a region holds
+only without a violated row, else pass 2 takes the least violated (decision A-3: a slack lets a
+steep neighbour's law, extrapolated across the facet, win before the region holding the point)."""
 KKT_TOLERANCE = 1e-9
 """Default slack of the KKT certificate (active-set), relative to each row's residual scale over the
 box (``kkt_scale``)."""
@@ -458,13 +465,28 @@ def _set_rows(arrays: dict[str, np.ndarray], s: int) -> list[int]:
     return [int(i) for i in arrays["set_rows"][lo:hi]]
 
 
-def _certified(arrays: dict[str, np.ndarray], rows: list[int], lam: list[float], r: list[float], tol: float,
-               checked: list[int], counter: OpCount | None) -> bool:
+def _violation(arrays: dict[str, np.ndarray], rows: list[int], lam: list[float], r: list[float], tol: float,
+               checked: list[int], counter: OpCount | None) -> float | None:
+    """The candidate's violation ``w`` (the multipliers first, then the other checked rows' slacks),
+    or None as soon as one condition exceeds ``tol``."""
     scale = arrays["kkt_scale"]
+    worst = 0.0
+
+    def condition(value: float, row: int) -> bool:
+        nonlocal worst
+        _count(counter, 1)
+        if value < 0.0:
+            v = -value / float(scale[row])
+            _count(counter, 3)
+            if v > tol:
+                return False
+            if v > worst:
+                worst = v
+        return True
+
     for q, value in zip(rows, lam):  # dual feasibility first: the cheap test
-        _count(counter, 2)
-        if not value >= -(tol * float(scale[q])):
-            return False
+        if not condition(value, q):
+            return None
     M = arrays["kkt_m"]
     active = set(rows)
     for i in checked:
@@ -473,10 +495,10 @@ def _certified(arrays: dict[str, np.ndarray], rows: list[int], lam: list[float],
         s = r[i]
         for j, q in enumerate(rows):
             s += float(M[i, q]) * lam[j]
-        _count(counter, 2 * len(rows) + 2)
-        if not s >= -(tol * float(scale[i])):
-            return False
-    return True
+        _count(counter, 2 * len(rows))
+        if not condition(s, i):
+            return None
+    return worst
 
 
 def _kkt_move(arrays: dict[str, np.ndarray], rows: list[int], lam: list[float], t: np.ndarray,
@@ -530,14 +552,24 @@ def evaluate_active_set(arrays: dict[str, np.ndarray], t: np.ndarray, tolerance:
     g = int(arrays["node_next"][k])
     checked = _mask_rows(arrays["list_row_masks"][g], arrays["kkt_r"].shape[0])
     r = _residuals(arrays, checked, t, counter)
+    best: tuple[float, int, list[int], list[float]] | None = None
     for e in range(int(arrays["list_offsets"][g]), int(arrays["list_offsets"][g + 1])):
         region = int(arrays["list_regions"][e])
         for s in range(int(arrays["region_sets"][region]), int(arrays["region_sets"][region + 1])):
             rows = _set_rows(arrays, s)
             lam = _kkt_solve(arrays, rows, r, counter)
-            if lam is not None and _certified(arrays, rows, lam, r, tolerance, checked, counter):
+            w = None if lam is None else _violation(arrays, rows, lam, r, tolerance, checked, counter)
+            if w is None:
+                continue
+            _count(counter, 1)
+            if w == 0.0:
                 return OK, s, _kkt_move(arrays, rows, lam, t, counter)
-    return UNCERTIFIED, -1, None
+            _count(counter, 1)
+            if best is None or w < best[0]:
+                best = (w, s, rows, lam)
+    if best is None:
+        return UNCERTIFIED, -1, None
+    return OK, best[1], _kkt_move(arrays, best[2], best[3], t, counter)
 
 
 # -- the static worst-case bound ---------------------------------------------------------------
@@ -566,8 +598,8 @@ def leaf_bounds(arrays: dict[str, np.ndarray], representation: str, n_elements: 
     (``2 n_keys`` per element besides the identity), the splits of the leaf's path (``2 n`` each),
     then: ``laws``: both passes over every tested row of the list (each row ``2 n + 1``,
     comparisons included) and the laws (``2 n`` per output); ``active-set``: the residuals of the
-    list's rows and, per candidate, the KKT solve, the dual and primal tests, and the move of the
-    largest candidate.
+    list's rows and, per candidate, the KKT solve, the dual and primal tests (each with its
+    violation), the least-violated comparison, and the move of the largest candidate.
     """
     if representation not in REPRESENTATIONS:
         raise ValueError(f"representation must be one of {REPRESENTATIONS}; got {representation!r}")
@@ -610,7 +642,9 @@ def leaf_bounds(arrays: dict[str, np.ndarray], representation: str, n_elements: 
             ks = sizes[sets]
             u = bin(int(arrays["list_row_masks"][g])).count("1")
             cost += 2 * n * u
-            cost += int(sum(_kkt_solve_ops(int(kk)) + 2 * int(kk) + (u - int(kk)) * (2 * int(kk) + 2) for kk in ks))
+            # per candidate: the solve, each condition 4 (its sign; a negative one's division and
+            # two comparisons), each other row's slack 2k, and the tests of its violation (zero, least)
+            cost += int(sum(_kkt_solve_ops(int(kk)) + 4 * int(kk) + (u - int(kk)) * (2 * int(kk) + 4) + 2 for kk in ks))
             cost += move + n_u * 2 * int(ks.max())
         bound[k] = cost
     return bound

@@ -782,22 +782,38 @@ static int uqh_empc_kkt_solve(const uqh_empc_controller *c, const uint8_t *rows,
     return 1;
 }
 
-/* Whether the multipliers and the slacks of the list's rows idx[0..u) (ascending; those of the set
- * itself skipped) are all at least -kkt_tol * kkt_scale[row]: the KKT conditions of the QP
- * restricted to the list's rows. */
-static int uqh_empc_certified(const uqh_empc_controller *c, const uint8_t *rows, int32_t k, const double *lam,
-                              const double *r, const uint8_t *idx, int32_t u)
+/* One condition of the certificate (a multiplier or a slack of row i): 1 if its violation
+ * -value / kkt_scale[i] is at most kkt_tol (the largest so far kept in *worst), else 0. */
+static int uqh_empc_condition(const uqh_empc_controller *c, double value, int32_t i, double *worst)
 {
-    const double tol = c->kkt_tol;
+    if (value < 0.0 || !UQH_EMPC_EARLY_EXIT) { /* measured: every condition as a violated one */
+        const double v = -value / c->kkt_scale[i];
+        if (v > c->kkt_tol) {
+            return 0;
+        }
+        if (v > *worst) {
+            *worst = v;
+        }
+    }
+    return 1;
+}
+
+/* The candidate's violation w (>= 0: the largest of -lambda_j / kkt_scale and -s_i / kkt_scale over
+ * its multipliers and the slacks of the list's rows idx[0..u) (ascending; the set's own skipped)),
+ * or -1 as soon as one exceeds kkt_tol: the KKT conditions of the QP restricted to the list's rows. */
+static double uqh_empc_violation(const uqh_empc_controller *c, const uint8_t *rows, int32_t k, const double *lam,
+                                 const double *r, const uint8_t *idx, int32_t u)
+{
     const size_t m = (size_t)c->n_rows;
     uint64_t in_set = 0;
+    double worst = 0.0;
     int32_t j, p;
     int ok = 1;
     for (j = 0; j < k; ++j) {
-        if (!(lam[j] >= -(tol * c->kkt_scale[rows[j]]))) {
+        if (!uqh_empc_condition(c, lam[j], rows[j], &worst)) {
             ok = 0;
             if (UQH_EMPC_EARLY_EXIT) {
-                return 0;
+                return -1.0;
             }
         }
         in_set |= (uint64_t)1 << rows[j];
@@ -810,15 +826,15 @@ static int uqh_empc_certified(const uqh_empc_controller *c, const uint8_t *rows,
             for (j = 0; j < k; ++j) {
                 x += row[rows[j]] * lam[j];
             }
-            if (!(x >= -(tol * c->kkt_scale[i]))) {
+            if (!uqh_empc_condition(c, x, i, &worst)) {
                 ok = 0;
                 if (UQH_EMPC_EARLY_EXIT) {
-                    return 0;
+                    return -1.0;
                 }
             }
         }
     }
-    return ok;
+    return ok ? worst : -1.0;
 }
 
 /* du0 = Z [t; 1] - K_(:,A) lambda. */
@@ -846,9 +862,9 @@ static int32_t uqh_empc_kkt(const uqh_empc_controller *c, const double *t, doubl
     const uint8_t *rows;
     int32_t k, h, next, lo, hi, e, i, g, u;
     uint64_t mask;
-    double worst_lam[UQH_EMPC_MAX_ACTIVE];
-    const uint8_t *worst_rows = NULL;
-    int32_t worst_k = -1, worst_set = 0;
+    double worst_lam[UQH_EMPC_MAX_ACTIVE], best_lam[UQH_EMPC_MAX_ACTIVE], best_w = 0.0;
+    const uint8_t *worst_rows = NULL, *best_rows = NULL;
+    int32_t worst_k = -1, worst_set = 0, best_k = 0, best_set = -1;
     if (!UQH_EMPC_EARLY_EXIT) {
         for (i = 0; i < UQH_EMPC_MAX_ACTIVE; ++i) {
             lam[i] = 0.0; /* a candidate whose pivot fails leaves its multipliers unset */
@@ -895,15 +911,28 @@ static int32_t uqh_empc_kkt(const uqh_empc_controller *c, const double *t, doubl
             return UQH_EMPC_BAD;
         }
         for (; s < s_end; ++s) {
+            double w;
             if (!uqh_empc_set_of_list(c, s, mask, &rows, &k)) {
                 return UQH_EMPC_BAD;
             }
-            if (uqh_empc_kkt_solve(c, rows, k, r, lam) && uqh_empc_certified(c, rows, k, lam, r, idx, u) &&
-                UQH_EMPC_EARLY_EXIT) {
+            if (!uqh_empc_kkt_solve(c, rows, k, r, lam)) {
+                continue; /* dependent rows: not a candidate here */
+            }
+            w = uqh_empc_violation(c, rows, k, lam, r, idx, u);
+            if (w == 0.0 && UQH_EMPC_EARLY_EXIT) { /* every multiplier and slack non-negative: the optimum */
                 uqh_empc_kkt_move(c, rows, k, lam, t, out);
                 return s;
             }
-            if (!UQH_EMPC_EARLY_EXIT && k >= worst_k) { /* the largest candidate: the dearest move */
+            if ((w >= 0.0 && (best_set < 0 || w < best_w)) || !UQH_EMPC_EARLY_EXIT) { /* the least violated so far */
+                best_w = w;
+                best_set = s;
+                best_rows = rows;
+                best_k = k;
+                for (i = 0; i < k; ++i) {
+                    best_lam[i] = lam[i];
+                }
+            }
+            if (!UQH_EMPC_EARLY_EXIT && k >= worst_k) { /* measured: the largest candidate's move, the dearest */
                 worst_k = k;
                 worst_rows = rows;
                 worst_set = s;
@@ -916,6 +945,10 @@ static int32_t uqh_empc_kkt(const uqh_empc_controller *c, const double *t, doubl
     if (!UQH_EMPC_EARLY_EXIT && worst_rows != NULL) {
         uqh_empc_kkt_move(c, worst_rows, worst_k, worst_lam, t, out); /* every candidate checked: the dearest move */
         return worst_set;
+    }
+    if (best_set >= 0) { /* no candidate exact within rounding: the least violated within the tolerance */
+        uqh_empc_kkt_move(c, best_rows, best_k, best_lam, t, out);
+        return best_set;
     }
     return -UQH_EMPC_STATUS_UNCERTIFIED;
 }

@@ -26,18 +26,7 @@
 #include "uqh_empc.h"
 #include "uqh_empc_tables.h"
 
-#if defined(__has_include)
-#if __has_include(<valgrind/callgrind.h>)
-#include <valgrind/callgrind.h>
-#endif
-#endif
-#ifndef CALLGRIND_ZERO_STATS
-#ifdef HARNESS_REQUIRE_CALLGRIND
-#error "<valgrind/callgrind.h> not found (install valgrind's headers, e.g. the valgrind package)"
-#endif
-#define CALLGRIND_ZERO_STATS
-#define CALLGRIND_DUMP_STATS
-#endif
+#include "../callgrind_bracket.h"
 
 static void die(const char *what, const char *name)
 {

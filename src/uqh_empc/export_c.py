@@ -591,21 +591,25 @@ def _margin(table, t: np.ndarray) -> float:
 
 
 def _certificate_margin(table, g: int, t: np.ndarray) -> float:
-    """The smallest margin of the certificates of list ``g``'s candidates up to the certified one."""
+    """The smallest margin of the certificate decisions of list ``g``'s candidates up to the first
+    one without a violation (each condition's sign and, for a negative one, its violation against
+    the tolerance; scaled by ``kkt_scale``); 0 where no candidate is exact (the least violated wins)."""
     a = table.arrays
     r = a["kkt_r"][:, :-1] @ t + a["kkt_r"][:, -1]
     checked = np.flatnonzero(table._list_rows[g])
+    scale = a["kkt_scale"]
     margin = math.inf
     for s in table._list_sets[table._list_set_offsets[g] : table._list_set_offsets[g + 1]]:
         rows = a["set_rows"][a["set_offsets"][s] : a["set_offsets"][s + 1]].astype(np.int64)
         lam = -np.linalg.solve(a["kkt_m"][np.ix_(rows, rows)], r[rows]) if rows.size else np.zeros(0)
-        slack = r[checked] + a["kkt_m"][np.ix_(checked, rows)] @ lam
-        slack = slack[~np.isin(checked, rows)]
-        tol = table._row_tol
-        worst = min(np.min(lam + tol[rows], initial=math.inf), np.min(slack + tol[checked][~np.isin(checked, rows)], initial=math.inf))
-        margin = min(margin, abs(worst))
-        if worst >= 0:
+        others = checked[~np.isin(checked, rows)]
+        slack = r[others] + a["kkt_m"][np.ix_(others, rows)] @ lam
+        values = np.concatenate([lam / scale[rows], slack / scale[others]])
+        margin = min(margin, float(np.min(np.abs(values), initial=math.inf)))
+        negative = -values[values < 0]
+        if negative.size == 0:
             return margin
+        margin = min(margin, float(np.min(np.abs(negative - table.tolerance))))
     return 0.0
 
 

@@ -183,3 +183,50 @@ def test_the_descriptor_check_refuses_broken_symmetry_and_active_sets(sets, cc, 
     assert lib.broken(0) == 0 and lib.broken(8) == 0
     for which in range(1, 8):
         assert lib.broken(which) == int(Status.BAD_TABLE), which
+
+
+def _facet_probes(table, rng, regions: int = 150) -> np.ndarray:
+    """Parameters 1e-6 and 1e-9 beyond, and 1e-6 inside, the hyperplanes of sampled regions of a
+    stored laws table (the feet of the normals from uniform points of the regions), in its box."""
+    a = table.arrays
+    lo, hi = a["theta_lo"], a["theta_hi"]
+    theta = rng.uniform(lo, hi, (regions, lo.size))
+    t = table.stored_unit(table.unit(theta))[1]
+    hp, ro, rr = a["hyperplanes"], a["region_offsets"], a["region_rows"]
+    points = []
+    for x, r in zip(t, table.locate_regions(theta)):
+        for ref in rr[ro[r] : ro[r + 1]] if r >= 0 else ():
+            h = np.sign(ref) * hp[abs(int(ref)) - 1]
+            normal = h[:-1] / np.linalg.norm(h[:-1])
+            foot = x - (h[:-1] @ x - h[-1]) / np.linalg.norm(h[:-1]) * normal
+            points += [foot + d * normal for d in (1e-6, 1e-9, -1e-6)]
+    return a["center"] + np.clip(np.array(points), -1.0, 1.0) / a["inv_scale"]
+
+
+@pytest.mark.parametrize("representation", ["laws", "active-set"])
+def test_the_tables_are_exact_next_to_facets(sets, representation):
+    """Within a slack a wrong neighbour may pass too; the candidate without a violation, else the
+    least violated, must win there (decision A-3: a first-passing rule within 1e-9 was 1.6e-5 of
+    the input range off on the seed set). The oracle is DAQP with the project's tight tolerances."""
+    from mpt.oracle import QPOracle
+    from uqh_empc.mpc import condense
+
+    rng = np.random.default_rng(SEED + 5)
+    laws, ts = sets["laws"], sets[representation]
+    for loop, mode in ts.controllers:
+        if ts.manifest_entry(loop, mode)["representative"] != mode:
+            continue
+        theta = _facet_probes(laws.controller(loop, mode), rng)
+        table = ts.controller(loop, mode)
+        ev = table.evaluate(theta)
+        assert np.all(ev.status == 0), (loop, mode)
+        qp, layout = condense(ts.config, loop, mode)
+        oracle = QPOracle(qp, "daqp")
+        want = np.array([oracle.solve(x).z[: layout.n_u] for x in theta])
+        scale = table.arrays["u_max"] - table.arrays["u_min"]
+        assert np.max(np.abs(ev.du0 - want) / scale) <= 1e-10, (loop, mode)
+        if native.available():  # the C rule is the same: the same regions or sets there (active sets:
+            # their moves by an LDL' solve, numpy's by an inverse: equal to rounding times conditioning)
+            du0, status, law = table._native_evaluator().batch(theta)
+            assert np.array_equal(status, ev.status) and np.array_equal(law, ev.law), (loop, mode)
+            assert np.max(np.abs(du0 - want) / scale) <= 1e-10, (loop, mode)

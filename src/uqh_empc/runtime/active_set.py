@@ -2,8 +2,9 @@
 
 The rule is :func:`mpt.table_contract.evaluate_active_set`: the tree walk to a leaf, then one
 KKT solve per candidate active set, certified by the multipliers' and slacks' signs over the
-list's rows; the first certified candidate gives the move, and a point none certifies gets the
-status :attr:`~uqh_empc.runtime.status.Status.UNCERTIFIED` (never a move). Vectorised here:
+list's rows; the first candidate without a violation gives the move, else the least violated
+within the tolerance, and a point no candidate certifies gets the status
+:attr:`~uqh_empc.runtime.status.Status.UNCERTIFIED` (never a move). Vectorised here:
 each candidate's block of the Gram matrix is inverted once at load time, and a batch checks its
 points' candidates rank by rank (only the points not yet certified), so the results equal the
 C runtime's (an LDL' solve per candidate) to rounding. Numpy only.
@@ -46,7 +47,7 @@ class ActiveSetTable(TableBase):
         k = int(sizes.max(initial=0))
         self._m = m
         self.tolerance = float(a["kkt_tolerance"][0])
-        self._row_tol = np.append(self.tolerance * a["kkt_scale"], 0.0)  # per row (and the padding row m)
+        self._scale_ext = np.append(a["kkt_scale"], 1.0)  # per row (and the padding row m)
         pad = np.full((sizes.size, max(k, 1)), m, dtype=np.int64)  # row m: a zero row of the extended data
         inverse = np.zeros((sizes.size, max(k, 1), max(k, 1)))
         for s in range(sizes.size):
@@ -122,17 +123,20 @@ class ActiveSetTable(TableBase):
         r_a = np.take_along_axis(r_ext, self._pad[sets], axis=1)
         return -np.einsum("pij,pj->pi", self._inverse[sets], r_a)
 
-    def _certified(self, sets: np.ndarray, lists: np.ndarray, lam: np.ndarray, r: np.ndarray) -> np.ndarray:
+    def _violations(self, sets: np.ndarray, lists: np.ndarray, lam: np.ndarray, r: np.ndarray) -> np.ndarray:
+        """Each point's candidate violation ``w`` (the contract's), ``inf`` where a condition exceeds
+        the tolerance, shape (P,)."""
         rows = self._pad[sets]  # (P, k)
         valid = rows < self._m
-        dual = np.all((lam >= -self._row_tol[rows]) | ~valid, axis=1)
+        dual = np.where((lam < 0) & valid, -lam / self._scale_ext[rows], 0.0)
         cols = self._m_ext[: self._m][:, rows].transpose(1, 0, 2)  # (P, m, k)
         slack = r + np.einsum("pik,pk->pi", cols, lam)
         own = np.zeros((rows.shape[0], self._m + 1), dtype=bool)
         np.put_along_axis(own, rows, True, axis=1)  # the set's rows (slack 0 by construction); padding: column m
         checked = self._list_rows[lists] & ~own[:, : self._m]
-        primal = np.all((slack >= -self._row_tol[None, : self._m]) | ~checked, axis=1)
-        return dual & primal
+        primal = np.where((slack < 0) & checked, -slack / self._scale_ext[None, : self._m], 0.0)
+        w = np.maximum(dual.max(axis=1, initial=0.0), primal.max(axis=1, initial=0.0))
+        return np.where(w > self.tolerance, np.inf, w)
 
     def _moves(self, sets: np.ndarray, lam: np.ndarray, t: np.ndarray) -> np.ndarray:
         Z = self.arrays["kkt_z"]
@@ -161,6 +165,9 @@ class ActiveSetTable(TableBase):
             lo = self._list_set_offsets[lists]
             n_cand = self._list_set_offsets[lists + 1] - lo
             live = np.arange(listed.size)
+            best = np.full(listed.size, np.inf)  # the least violation so far (inf: none within the tolerance)
+            best_set = np.full(listed.size, -1, dtype=np.int64)
+            best_lam = np.zeros((listed.size, self._pad.shape[1]))
             rank = 0
             while live.size:
                 live = live[n_cand[live] > rank]
@@ -169,11 +176,20 @@ class ActiveSetTable(TableBase):
                 sets = self._list_sets[lo[live] + rank]
                 points = listed[live]
                 l = self._multipliers(sets, r[points])
-                ok = self._certified(sets, lists[live], l, r[points])
+                w = self._violations(sets, lists[live], l, r[points])
+                w = np.where(np.all(np.isfinite(l), axis=1), w, np.inf)  # a failed factorisation: dropped
+                ok = w == 0.0
                 chosen[points[ok]] = sets[ok]
                 lam[points[ok]] = l[ok]
+                better = ~ok & (w < best[live])
+                best[live[better]] = w[better]
+                best_set[live[better]] = sets[better]
+                best_lam[live[better]] = l[better]
                 live = live[~ok]
                 rank += 1
+            fallback = (chosen[listed] < 0) & (best_set >= 0)  # no candidate exact: the least violated
+            chosen[listed[fallback]] = best_set[fallback]
+            lam[listed[fallback]] = best_lam[fallback]
         status = np.where(chosen >= 0, int(Status.OK), int(Status.UNCERTIFIED)).astype(np.int8)
         good = chosen >= 0
         du0 = np.full((P, self.n_u), np.nan)
