@@ -24,9 +24,11 @@ from pathlib import Path
 
 import numpy as np
 
+from uqh_empc.loops import ALTITUDE, ATTITUDE
 from uqh_empc.runtime import tableformat as fmt
 from uqh_empc.runtime.native import descriptor_dims
 from uqh_empc.runtime.tables import ControllerTable, TableSet, embedded_bytes
+from uqh_empc.runtime.tick_data import switching_data, tick_data
 from uqh_empc.switching import altitude_mode, attitude_mode
 
 __all__ = ["PRECISIONS", "LAYOUTS", "ExportError", "ExportReport", "ControllerExport", "c_float", "export_c", "c_name",
@@ -74,7 +76,7 @@ DERIVED_ARRAYS = ("tree_axis", *RESOLVED_ARRAYS)
 
 _INT32_MAX = 2**31 - 1
 _INT64_MAX = 2**63 - 1
-_OWN_FILE = re.compile(r"^uqh_empc_(attitude|altitude)_\d+\.[ch]$")
+_OWN_FILE = re.compile(r"^uqh_empc_((attitude|altitude)_\d+|tick_data)\.[ch]$")
 
 
 class ExportError(ValueError):
@@ -483,28 +485,22 @@ def _laws_files(table_set: TableSet, table: ControllerTable, precision: str,
 
 def _switching(table_set: TableSet) -> tuple[str, dict]:
     cfg = table_set.config
-    grid = cfg.attitude.grid
-    n = grid.n_cells
+    sw = switching_data(cfg)
     # only the entries in use: the arrays of uqh_empc_switching are sized by UQH_EMPC_MAX_RATE_CELLS,
     # which may be set to anything >= n (the rest is zero)
-    mode_of_cells = [0] * (n * n)
-    cells_of_mode = [0] * (2 * n * n)
-    for j, (i_phi, i_theta) in enumerate(grid.numbering, start=1):
-        mode_of_cells[i_phi + n * i_theta] = j
-        cells_of_mode[2 * (j - 1)], cells_of_mode[2 * (j - 1) + 1] = i_phi, i_theta
-    edges = list(grid.edges) or [0.0]
+    edges = list(sw.edges) or [0.0]
     text = (
         "const uqh_empc_switching uqh_empc_switching_data = {\n"
-        f"    {n}, /* n_cells */\n"
-        f"    {{{', '.join(_real(e) for e in edges)}}}, /* edges {list(grid.edges)} */\n"
-        f"    {{{', '.join(map(str, mode_of_cells))}}}, /* mode_of_cells */\n"
-        f"    {{{', '.join(map(str, cells_of_mode))}}}, /* cells_of_mode */\n"
-        f"    {_real(cfg.attitude.hysteresis)}, /* attitude_hysteresis {cfg.attitude.hysteresis!r} */\n"
-        f"    {_real(cfg.altitude.tilt_limit)}, /* tilt_limit {cfg.altitude.tilt_limit!r} */\n"
-        f"    {_real(cfg.altitude.hysteresis)} /* altitude_hysteresis {cfg.altitude.hysteresis!r} */\n"
+        f"    {sw.n_cells}, /* n_cells */\n"
+        f"    {{{', '.join(_real(e) for e in edges)}}}, /* edges {list(sw.edges)} */\n"
+        f"    {{{', '.join(map(str, sw.mode_of_cells))}}}, /* mode_of_cells */\n"
+        f"    {{{', '.join(map(str, sw.cells_of_mode))}}}, /* cells_of_mode */\n"
+        f"    {_real(sw.attitude_hysteresis)}, /* attitude_hysteresis {sw.attitude_hysteresis!r} */\n"
+        f"    {_real(sw.tilt_limit)}, /* tilt_limit {sw.tilt_limit!r} */\n"
+        f"    {_real(sw.altitude_hysteresis)} /* altitude_hysteresis {sw.altitude_hysteresis!r} */\n"
         "};\n"
     )
-    return text, {"n_cells": n, "n_modes": grid.n_modes}
+    return text, {"n_cells": sw.n_cells, "n_modes": cfg.attitude.grid.n_modes}
 
 
 def _set_files(table_set: TableSet, infos: list[ControllerExport], precision: str, layout: str) -> tuple[str, str]:
@@ -553,6 +549,62 @@ def _set_files(table_set: TableSet, infos: list[ControllerExport], precision: st
                    layout)  # fmt: skip
     body += '#include "uqh_empc_tables.h"\n\n'
     body += table_of("attitude", n_att) + table_of("altitude", n_alt) + "\n" + switching
+    return header, body
+
+
+def _tick_applies(table_set: TableSet) -> bool:
+    """Whether the set holds every controller of both loops in the loops' dimensions (what the
+    controller tick runs on); a partial or synthetic set gets no tick data."""
+    cfg = table_set.config
+    for loop, spec in (("attitude", ATTITUDE), ("altitude", ALTITUDE)):
+        for j in range(1, cfg.loop(loop).n_modes + 1):
+            if (loop, j) not in table_set.controllers:
+                return False
+            table = table_set.controller(loop, j)
+            if table.n_theta != spec.n_theta or table.n_u != spec.n_u:
+                return False
+    return True
+
+
+def _tick_files(table_set: TableSet, precision: str, layout: str) -> tuple[str, str]:
+    """``uqh_empc_tick_data.h`` / ``.c``: the controller tick's constants (:func:`tick_data`) over the
+    set's descriptors and switching data (``runtime/uqh_empc_tick.h``)."""
+    cfg = table_set.config
+    data = tick_data(cfg, [table_set.mode_model("attitude", j) for j in range(1, cfg.attitude.n_modes + 1)])
+    att, alt, sc = data.attitude, data.altitude, data.scalars
+    n = data.n_attitude_modes
+
+    def literals(values) -> str:  # exact double literals (converted once to a float compute type)
+        return ", ".join(c_float(v, "double") for v in np.asarray(values, dtype=np.float64).ravel())
+
+    header = _banner("uqh_empc_tick_data.h - the controller tick's constants for this table set.", table_set,
+                     precision, layout)  # fmt: skip
+    header += (
+        "#ifndef UQH_EMPC_TICK_DATA_H\n#define UQH_EMPC_TICK_DATA_H\n\n#include \"uqh_empc_tick.h\"\n"
+        "#include \"uqh_empc_tables.h\"\n\n#ifdef __cplusplus\nextern \"C\" {\n#endif\n\n"
+        f'#define UQH_EMPC_CONFIG_HASH "{data.config_hash}"\n\n'
+        "/* uqh_empc_controller_init(&state, &uqh_empc_tick, altitude) */\n"
+        "extern const uqh_empc_tick_data uqh_empc_tick;\n\n"
+        "#ifdef __cplusplus\n}\n#endif\n\n#endif /* UQH_EMPC_TICK_DATA_H */\n"
+    )
+    body = _banner("uqh_empc_tick_data.c - the controller tick's constants (uqh_empc.runtime.tick_data).",
+                   table_set, precision, layout)  # fmt: skip
+    body += '#include "uqh_empc_tick_data.h"\n\n'
+    for name in ("a", "b", "gain", "steady"):
+        body += f"static const uqh_empc_real att_{name}[{att[name].size}] = {{{literals(att[name])}}};\n"
+    fields = {
+        "n_attitude_modes": str(n), "attitude": "uqh_empc_attitude", "altitude": "uqh_empc_altitude",
+        "switching": "&uqh_empc_switching_data", "att_a": "att_a", "att_b": "att_b", "att_gain": "att_gain",
+        "att_steady": "att_steady", "att_q": f"{{{literals(att['q'])}}}", "att_r": f"{{{literals(att['r'])}}}",
+        "att_p0": f"{{{literals(att['p0'])}}}", "att_startup": str(int(bool(att["startup"]))),
+        "att_startup_tol": c_float(att["startup_tol"]), "alt_a": f"{{{literals(alt['a'])}}}",
+        "alt_b": f"{{{literals(alt['b'])}}}", "alt_q": f"{{{literals(alt['q'])}}}",
+        "alt_r_accel": c_float(alt["r_accel"]), "alt_r_sonar": c_float(alt["r_sonar"]),
+        "alt_p0_sonar": f"{{{literals(alt['p0_sonar'])}}}", "alt_p0_no_sonar": f"{{{literals(alt['p0_no_sonar'])}}}",
+        **{name: c_float(value) for name, value in sc.items()}, "config_hash": "UQH_EMPC_CONFIG_HASH",
+    }  # fmt: skip
+    body += "\nconst uqh_empc_tick_data uqh_empc_tick = {\n"
+    body += ",\n".join(f"    .{name} = {value}" for name, value in fields.items()) + "\n};\n"
     return header, body
 
 
@@ -755,6 +807,8 @@ def export_c(table_set: TableSet, out: str | Path, precision: str = "double", se
     files["uqh_empc_tables.h"] = header
     files["uqh_empc_tables.c"] = body
     files["uqh_empc_golden.h"] = _golden(table_set, np.random.default_rng(seed))
+    if _tick_applies(table_set):
+        files["uqh_empc_tick_data.h"], files["uqh_empc_tick_data.c"] = _tick_files(table_set, precision, layout)
     out.mkdir(parents=True, exist_ok=True)
     written = []
     for name, text in files.items():

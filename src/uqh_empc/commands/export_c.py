@@ -31,7 +31,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     )  # fmt: skip
     parser.add_argument(
         "--with-runtime", action="store_true",
-        help="also copy the runtime sources (uqh_empc.h, uqh_empc.c) into --out: a self-contained directory",
+        help="also copy the runtime sources (uqh_empc.h/.c, uqh_empc_tick.h/.c) into --out: a self-contained directory",
     )  # fmt: skip
 
 
@@ -73,11 +73,11 @@ def _copy_runtime(out: Path) -> None:
     """Copy the C runtime (the package's copy, else the repository's ``runtime/``) into ``out``."""
     import shutil
 
-    from uqh_empc.runtime.native import source_dir
+    from uqh_empc.runtime.native import RUNTIME_FILES, source_dir
 
     src = source_dir()
     if src is None:
         raise UserError("--with-runtime: the C runtime sources are not installed with this package")
-    for name in ("uqh_empc.h", "uqh_empc.c"):
+    for name in RUNTIME_FILES:
         shutil.copyfile(src / name, out / name)
     print(f"copied the C runtime ({src}) into {out}")

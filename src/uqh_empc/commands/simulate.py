@@ -15,7 +15,9 @@ ALL_SEEDS = (0, 1, 2, 3, 4)
 
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scenario", metavar="NAME", help="S0, S1, S2, S3, S4, S5, S5-lit or S5-stress")
-    parser.add_argument("--controller", default="explicit", metavar="KIND", help="explicit (default) or online")
+    parser.add_argument("--controller", default="explicit", metavar="KIND",
+                        help="explicit (default: the numpy controller on the tables), explicit-c (the whole "
+                        "tick in C on the same tables) or online")  # fmt: skip
     parser.add_argument("--seed", default="0", metavar="N", help="seed of the wind and sensor noise (default 0)")
     parser.add_argument("--tables", default=DEFAULT_TABLES, metavar="DIR", help=f"table set (default {DEFAULT_TABLES})")
     parser.add_argument("--plot", metavar="FILE.png", help="write the paper-style figure")
@@ -51,11 +53,11 @@ def _scenario_names(args: argparse.Namespace) -> list[str]:
 
 
 def _controller(args: argparse.Namespace):
-    """``("online", None)`` or ``("explicit", table_set)``."""
+    """``("online", None)``, ``("explicit", table_set)`` or ``("explicit-c", table_set)``."""
     if args.controller == "online":
         return "online", None
-    if args.controller != "explicit":
-        raise UserError(f"--controller must be 'explicit' or 'online'; got {args.controller!r}")
+    if args.controller not in ("explicit", "explicit-c"):
+        raise UserError(f"--controller must be 'explicit', 'explicit-c' or 'online'; got {args.controller!r}")
     from uqh_empc import runtime
 
     load_tables = getattr(runtime, "load_tables", None)
@@ -65,7 +67,7 @@ def _controller(args: argparse.Namespace):
     if not path.is_dir():
         raise UserError(f"table set not found: {args.tables} is not a directory")
     try:
-        return "explicit", load_tables(path)
+        return args.controller, load_tables(path)
     except (OSError, ValueError, TypeError, KeyError) as exc:
         hint = ""
         from uqh_empc.build import missing_controllers

@@ -214,16 +214,24 @@ class Controller:
     altitude : bool
         Run the altitude loop. ``False``: attitude only with ``U1 = m g`` (scenarios S1, S3);
         the altitude filter still runs (its estimate is logged).
+    backend : {"numpy", "native"}
+        ``"numpy"`` (default): this class's numpy code (the reference), on any law source.
+        ``"native"``: the whole tick in C (``runtime/uqh_empc_tick.c``, one call per tick through
+        :mod:`uqh_empc.runtime.native_tick`) on a loaded table set; the same commands to rounding.
 
     Raises
     ------
     TypeError
         If ``table_set`` does not provide ``config``, ``mode_model`` and ``evaluate``.
     ValueError
-        If a mode model does not fit the configuration.
+        If a mode model does not fit the configuration, or ``backend`` is unknown.
+    uqh_empc.runtime.native_tick.NativeTickUnavailable
+        For ``backend="native"`` without the compiled runtime or on a source that is not a table set.
     """
 
-    def __init__(self, table_set: LawSource, altitude: bool = True) -> None:
+    BACKENDS = ("numpy", "native")
+
+    def __init__(self, table_set: LawSource, altitude: bool = True, backend: str = "numpy") -> None:
         for name in ("config", "mode_model", "evaluate"):
             if not hasattr(table_set, name):
                 raise TypeError(
@@ -231,6 +239,8 @@ class Controller:
                 )
         if not isinstance(altitude, bool):
             raise TypeError(f"altitude must be a bool; got {type(altitude).__name__}")
+        if backend not in self.BACKENDS:
+            raise ValueError(f"backend must be one of {self.BACKENDS}; got {backend!r}")
         config = table_set.config
         if not isinstance(config, Config):
             raise TypeError(f"table_set.config must be a Config; got {type(config).__name__}")
@@ -245,6 +255,11 @@ class Controller:
         self._att_kf = AttitudeFilter(self._models["attitude"], config.estimator.attitude)
         self._alt_kf = AltitudeFilter(config.params, config.Ts, config.estimator.altitude)
         self._reference = {"phi": 0.0, "theta": 0.0, "psi": 0.0, "z": 1.0}
+        self._native = None
+        if backend == "native":
+            from uqh_empc.runtime.native_tick import NativeTick  # ctypes and the compiled runtime: only here
+
+            self._native = NativeTick(table_set, self._models, altitude)
         self.reset()
 
     def _load_models(self, loop: str, n_modes: int) -> tuple[ModeModel, ...]:
@@ -288,13 +303,48 @@ class Controller:
         self._U_last = np.array(mix([p.hover_thrust, 0.0, 0.0, 0.0], p).U)
         self._mode_att: int | None = None
         self._mode_alt: int | None = None
-        self.ticks = 0
-        self.clip_counts = {
+        self._ticks = 0
+        self._clip_counts = {
             "attitude": np.zeros(ATTITUDE.n_theta, dtype=np.int64),
             "altitude": np.zeros(ALTITUDE.n_theta, dtype=np.int64),
         }
-        self.clip_ticks = {"attitude": 0, "altitude": 0}
-        self.status_counts = {status: 0 for status in Status}
+        self._clip_ticks = {"attitude": 0, "altitude": 0}
+        self._status_counts = {status: 0 for status in Status}
+        if self._native is not None:
+            self._native.reset()
+
+    @property
+    def backend(self) -> str:
+        """``"numpy"`` or ``"native"`` (the C tick)."""
+        return "numpy" if self._native is None else "native"
+
+    @property
+    def ticks(self) -> int:
+        """Ticks run since the last :meth:`reset`."""
+        return self._ticks if self._native is None else int(self._native.state.ticks)
+
+    @property
+    def clip_counts(self) -> dict[str, np.ndarray]:
+        """Per loop, how many ticks clipped each parameter component (D-22)."""
+        if self._native is None:
+            return self._clip_counts
+        s = self._native.state
+        return {"attitude": np.array(s.clip_counts_att[:], dtype=np.int64),
+                "altitude": np.array(s.clip_counts_alt[:], dtype=np.int64)}  # fmt: skip
+
+    @property
+    def clip_ticks(self) -> dict[str, int]:
+        """Per loop, how many ticks clipped at least one component."""
+        if self._native is None:
+            return self._clip_ticks
+        return {"attitude": int(self._native.state.clip_ticks_att), "altitude": int(self._native.state.clip_ticks_alt)}
+
+    @property
+    def status_counts(self) -> dict[Status, int]:
+        """How many ticks ended with each status."""
+        if self._native is None:
+            return self._status_counts
+        return {status: int(self._native.state.status_counts[int(status)]) for status in Status}
 
     @property
     def source(self) -> LawSource:
@@ -323,6 +373,9 @@ class Controller:
     @property
     def estimate(self) -> Estimate:
         """The current estimate (the prior for the next tick after a ``step``)."""
+        if self._native is not None:
+            x, z, iota = self._native.estimate_arrays
+            return Estimate(attitude=x[:6], d_attitude=x[6:], altitude=z, iota=iota)
         x = self._att_kf.state
         return Estimate(attitude=x[:6], d_attitude=x[6:], altitude=self._alt_kf.state, iota=self._iota)
 
@@ -341,6 +394,8 @@ class Controller:
             if not math.isfinite(float(value)):
                 raise ValueError(f"{name} must be finite; got {value!r}")
         self._reference = {name: float(value) for name, value in values.items()}
+        if self._native is not None:
+            self._native.set_reference(*self._reference.values())
 
     # ------------------------------------------------------------------------------------
     # one tick
@@ -362,7 +417,9 @@ class Controller:
         """
         if not isinstance(measurement, Measurement):
             raise TypeError(f"measurement must be a Measurement; got {type(measurement).__name__}")
-        self.ticks += 1
+        if self._native is not None:
+            return self._native.step(measurement, Command, Estimate)
+        self._ticks += 1
         if not measurement.finite:
             return self._hold(Status.NON_FINITE)
         self._measurement_update(measurement)
@@ -421,7 +478,7 @@ class Controller:
 
         status_alt = alt.status if alt is not None else Status.OK
         status = worst(att.status, status_alt)
-        self.status_counts[status] += 1
+        self._status_counts[status] += 1
         return Command(
             U=U,
             mode_att=j_att,
@@ -464,8 +521,8 @@ class Controller:
         clipped = (theta < model.theta_lo) | (theta > model.theta_hi)
         theta_in = np.clip(theta, model.theta_lo, model.theta_hi)
         if clipped.any():
-            self.clip_counts[loop] += clipped
-            self.clip_ticks[loop] += 1
+            self._clip_counts[loop] += clipped
+            self._clip_ticks[loop] += 1
         eps = math.nan
         if not np.all(np.isfinite(theta_in)):
             du0, status, region = None, Status.NON_FINITE, -1
@@ -501,7 +558,7 @@ class Controller:
             self._alt_kf.time_update(math.cos(x[0]) * math.cos(x[2]), float(U[0]))
         else:
             estimate = None
-        self.status_counts[status] += 1
+        self._status_counts[status] += 1
         return Command(
             U=U,
             mode_att=self._mode_att or 0,

@@ -195,6 +195,22 @@ class AttitudeFilter:
         """Number of modes."""
         return len(self.gains)
 
+    def constants(self) -> dict[str, np.ndarray | float | bool]:
+        """The filter's constant data, as the C controller tick takes it (``uqh_empc_tick_data``).
+
+        Returns
+        -------
+        dict
+            ``a`` (n_modes, 9, 9), ``b`` (n_modes, 9, 3), ``gain`` (n_modes, 9, 6), ``steady``
+            (n_modes, 9, 9), the diagonals ``q`` (9,), ``r`` (6,), ``p0`` (9,), ``startup`` (bool)
+            and ``startup_tol`` (float).
+        """
+        return {
+            "a": np.array(self._A), "b": np.array(self._B), "gain": np.array(self.gains),
+            "steady": np.array(self.steady_covariances), "q": np.diag(self._Q).copy(), "r": np.diag(self._R).copy(),
+            "p0": np.diag(self._P0).copy(), "startup": self.startup, "startup_tol": ATTITUDE_STARTUP_TOLERANCE,
+        }  # fmt: skip
+
     @property
     def state(self) -> np.ndarray:
         """Current estimate ``(9,)`` (a copy): the 6 attitude states then the 3 disturbances."""
@@ -292,12 +308,31 @@ class AltitudeFilter:
         """Current covariance ``(3, 3)`` (a copy)."""
         return self._P.copy()
 
+    def initial_covariance(self, sonar: bool) -> np.ndarray:
+        """The start-up covariance's diagonal ``(3,)``, with a first sonar sample or without."""
+        sigma_z = self._r_sonar**0.5 if sonar else ALTITUDE_INITIAL_SIGMA_Z_NO_SONAR
+        return np.array([sigma_z**2, ALTITUDE_INITIAL_SIGMA_W**2, ALTITUDE_INITIAL_SIGMA_D**2])
+
     def initialize(self, z: float | None) -> None:
         """Start at rest with ``d_z = 0`` and altitude ``z`` (m; None: no sonar sample yet)."""
-        sigma_z = self._r_sonar**0.5 if z is not None else ALTITUDE_INITIAL_SIGMA_Z_NO_SONAR
         self._x = np.array([0.0 if z is None else float(z), 0.0, 0.0])
-        self._P = np.diag([sigma_z**2, ALTITUDE_INITIAL_SIGMA_W**2, ALTITUDE_INITIAL_SIGMA_D**2])
+        self._P = np.diag(self.initial_covariance(z is not None))
         self.initialized = True
+
+    def constants(self) -> dict[str, np.ndarray | float]:
+        """The filter's constant data, as the C controller tick takes it (``uqh_empc_tick_data``).
+
+        Returns
+        -------
+        dict
+            ``a`` (3, 3), ``b`` (3,), the diagonal ``q`` (3,), ``r_accel``, ``r_sonar``, and the
+            start-up covariances' diagonals ``p0_sonar``, ``p0_no_sonar`` (3,).
+        """
+        return {
+            "a": self._A.copy(), "b": self._B.copy(), "q": np.diag(self._Q).copy(), "r_accel": self._r_accel,
+            "r_sonar": self._r_sonar, "p0_sonar": self.initial_covariance(True),
+            "p0_no_sonar": self.initial_covariance(False),
+        }  # fmt: skip
 
     def _scalar_update(self, H: np.ndarray, residual: float, r: float) -> None:
         PH = self._P @ H

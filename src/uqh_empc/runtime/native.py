@@ -36,12 +36,13 @@ from typing import Any
 
 import numpy as np
 
-from uqh_empc.runtime import batch_threads
+from uqh_empc.runtime import batch_threads, tick_layout
 
 __all__ = [
     "descriptor_dims",
     "MAX_ELEMENTS",
     "ENV_SWITCH",
+    "RUNTIME_FILES",
     "ENV_CACHE",
     "MAX_THETA",
     "MAX_OUTPUTS",
@@ -53,6 +54,10 @@ __all__ = [
     "source_dir",
     "cache_dir",
 ]
+
+RUNTIME_FILES = ("uqh_empc.h", "uqh_empc.c", "uqh_empc_tick.h", "uqh_empc_tick.c")
+"""The C runtime's sources: the evaluator and the controller tick (``runtime/``; in a wheel ``uqh_empc/runtime/_c``)."""
+_RUNTIME_SOURCES = tuple(name for name in RUNTIME_FILES if name.endswith(".c"))
 
 ENV_SWITCH = "UQH_EMPC_NATIVE"
 """``UQH_EMPC_NATIVE=0`` forces the numpy path."""
@@ -187,12 +192,12 @@ def source_dir() -> Path | None:
     (a wheel carries them in ``uqh_empc/runtime/_c``), else the repository's ``runtime/``."""
     try:
         packaged = resources.files("uqh_empc.runtime") / "_c"
-        if packaged.is_dir() and (packaged / "uqh_empc.c").is_file() and (packaged / "uqh_empc.h").is_file():
+        if packaged.is_dir() and all((packaged / name).is_file() for name in RUNTIME_FILES):
             return Path(str(packaged))
     except (ModuleNotFoundError, OSError, TypeError):  # pragma: no cover - exotic loaders
         pass
     repo = Path(__file__).resolve().parents[3] / "runtime"
-    if (repo / "uqh_empc.c").is_file() and (repo / "uqh_empc.h").is_file():
+    if all((repo / name).is_file() for name in RUNTIME_FILES):
         return repo
     return None
 
@@ -257,7 +262,7 @@ def library_path() -> Path | None:
     if src is None or cc is None:
         return None
     digest = hashlib.sha256()
-    for part in ((src / "uqh_empc.c").read_bytes(), (src / "uqh_empc.h").read_bytes(), _SHIM.encode(),
+    for part in (*((src / name).read_bytes() for name in RUNTIME_FILES), _SHIM.encode(), tick_layout.SHIM.encode(),
                  " ".join(CFLAGS).encode(), cc.encode(), sys.platform.encode(), str(ctypes.sizeof(ctypes.c_void_p)).encode()):  # fmt: skip
         digest.update(hashlib.sha256(part).digest())
     return cache_dir() / f"libuqh_empc-{digest.hexdigest()[:20]}{_suffix()}"
@@ -266,10 +271,12 @@ def library_path() -> Path | None:
 def _compile(target: Path, src: Path, cc: str) -> None:
     target.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(dir=target.parent, prefix=".build-") as tmp:
-        shim = Path(tmp) / "uqh_empc_native_shim.c"
+        shim, tick_shim = Path(tmp) / "uqh_empc_native_shim.c", Path(tmp) / "uqh_empc_native_tick_shim.c"
         shim.write_text(_SHIM, encoding="ascii")
+        tick_shim.write_text(tick_layout.SHIM, encoding="ascii")
         out = Path(tmp) / f"lib{_suffix()}"
-        cmd = [cc, *CFLAGS, f"-I{src}", str(src / "uqh_empc.c"), str(shim), "-o", str(out)]
+        sources = [str(src / name) for name in _RUNTIME_SOURCES]
+        cmd = [cc, *CFLAGS, f"-I{src}", *sources, str(shim), str(tick_shim), "-o", str(out), "-lm"]
         proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
         if proc.returncode != 0 or not out.is_file():
             raise OSError(f"{' '.join(cmd)} failed: {(proc.stderr or proc.stdout).strip()[:500]}")
@@ -279,7 +286,7 @@ def _compile(target: Path, src: Path, cc: str) -> None:
 def _load() -> ctypes.CDLL:
     src, cc = source_dir(), _compiler()
     if src is None:
-        raise OSError("the C runtime sources (uqh_empc.c, uqh_empc.h) are not installed")
+        raise OSError(f"the C runtime sources ({', '.join(RUNTIME_FILES)}) are not installed")
     if cc is None:
         raise OSError(f"no C compiler ({os.environ.get('CC') or 'cc'}) on PATH")
     target = library_path()
@@ -300,6 +307,7 @@ def _load() -> ctypes.CDLL:
     limits = [MAX_THETA, MAX_OUTPUTS, MAX_ELEMENTS, ctypes.sizeof(_Element)]
     if size != ctypes.sizeof(_Controller) or list(offsets) != [*mirror, *limits, *frame]:
         raise OSError(f"{target}: the C descriptor or frame layout does not match the ctypes mirrors")
+    tick_layout.check(lib)
     # int uqh_empc_native_one(frame, theta): OK (0) or the negated status; called without argument
     # conversion (with ctypes objects and bytes only): faster than declared argtypes
     lib.uqh_empc_native_one.restype = ctypes.c_int

@@ -164,7 +164,7 @@ def _check_seed(seed) -> int:
     return int(seed)
 
 
-def _explicit_controller(tables, config: Config, altitude: bool):
+def _explicit_controller(tables, config: Config, altitude: bool, backend: str = "numpy"):
     if tables is None:
         raise ValueError("tables must be given for controller='explicit' (a table set or its directory)")
     if isinstance(tables, (str, Path)):
@@ -176,7 +176,7 @@ def _explicit_controller(tables, config: Config, altitude: bool):
         tables = load(tables)
     if tables.config != config:
         raise ValueError("the table set was built from another configuration than this scenario's")
-    return Controller(tables, altitude=altitude)
+    return Controller(tables, altitude=altitude, backend=backend)
 
 
 def _make_controller(controller, tables, config: Config, altitude: bool):
@@ -184,9 +184,12 @@ def _make_controller(controller, tables, config: Config, altitude: bool):
         return Controller.online(config, altitude=altitude), "online"
     if controller == "explicit":
         return _explicit_controller(tables, config, altitude), "explicit"
+    if controller == "explicit-c":
+        return _explicit_controller(tables, config, altitude, backend="native"), "explicit-c"
     if callable(controller):
         return controller(config, altitude), getattr(controller, "__name__", type(controller).__name__)
-    raise ValueError(f"controller must be 'online', 'explicit' or a factory callable; got {controller!r}")
+    raise ValueError(
+        f"controller must be 'online', 'explicit', 'explicit-c' or a factory callable; got {controller!r}")
 
 
 def simulate(
@@ -206,9 +209,9 @@ def simulate(
     ----------
     scn : str or Scenario
         A name of :data:`SCENARIOS` or a custom :class:`Scenario`.
-    controller : {"online", "explicit"} or callable
+    controller : {"online", "explicit", "explicit-c"} or callable
         ``"online"``: :meth:`Controller.online`; ``"explicit"``: :class:`Controller` on
-        ``tables``; a callable ``factory(config, altitude)`` returns any object with
+        ``tables``; ``"explicit-c"``: the same with ``backend="native"`` (the C tick); a callable ``factory(config, altitude)`` returns any object with
         ``set_reference`` and ``step`` (e.g. a :class:`Controller`).
     seed : int
         Seeds the wind and the sensors (independent streams of ``SeedSequence(seed)``).
