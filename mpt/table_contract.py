@@ -68,7 +68,7 @@ __all__ = [
     "LEAF", "LIST_LEAF", "MASK_BITS", "MAX_THETA", "MAX_OUTPUTS", "MAX_ELEMENTS", "MAX_ROWS", "MAX_ACTIVE",
     "REPRESENTATIONS", "BOX_TOLERANCE", "LIST_TOLERANCE", "KKT_TOLERANCE", "OK", "UNCERTIFIED", "TREE_ARRAYS",
     "LAWS_ARRAYS", "ACTIVE_SET_ARRAYS", "REPRESENTATION_ARRAYS",
-    "OpCount", "row_tested", "masked_rows", "canonical_element", "canonical_elements", "apply_elements",
+    "OpCount", "row_tested", "masked_rows", "tested_rows_only", "canonical_element", "canonical_elements", "apply_elements",
     "invert_elements", "walk_leaf", "evaluate_laws",
     "evaluate_active_set", "kkt_data", "leaf_bounds", "worst_case_flops", "leaf_depths",
 ]  # fmt: skip
@@ -185,6 +185,54 @@ def masked_rows(masks: np.ndarray | None, n_cols: int, count: int = 1) -> np.nda
     shift = np.minimum(i, np.uint32(MASK_BITS - 1))
     bits = (np.asarray(masks, dtype=np.uint32).reshape(-1)[:, None] >> shift[None, :]) & np.uint32(1)
     return (bits == 1) | (i >= MASK_BITS)[None, :]
+
+
+def tested_rows_only(region_offsets: np.ndarray, region_rows: np.ndarray, list_regions: np.ndarray,
+                     list_masks: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The region rows that some list entry tests, with the entries' masks over them (an exact pruning).
+
+    A region row that no list entry tests (it holds on the cell of every leaf listing the region,
+    or the region only labels resolved leaves) is never read by the point location: dropping it
+    and renumbering the entries' masks over the kept rows leaves every entry testing the same rows
+    in the same order, so the evaluation is the same operation for operation. A region that would
+    keep more than :data:`MASK_BITS` rows keeps all its rows and its entries their masks (beyond
+    the mask a row is tested by every entry).
+
+    Parameters
+    ----------
+    region_offsets : (N + 1,) int array
+    region_rows : (Q,) int array
+    list_regions : (C,) int array
+    list_masks : (C,) uint32 array
+
+    Returns
+    -------
+    region_offsets : (N + 1,) int64 ndarray
+    region_rows : (Q',) int32 ndarray, Q' <= Q
+    list_masks : (C,) uint32 ndarray
+    """
+    ro = np.asarray(region_offsets, dtype=np.int64)
+    rows = np.asarray(region_rows)
+    regions = np.asarray(list_regions, dtype=np.int64)
+    masks = np.asarray(list_masks, dtype=np.uint32)
+    n_rows = np.diff(ro)
+    width = int(n_rows.max(initial=0))
+    used = np.zeros((ro.size - 1, max(width, 1)), dtype=bool)
+    tested = masked_rows(masks, max(width, 1)) & (np.arange(max(width, 1))[None, :] < n_rows[regions][:, None])
+    np.logical_or.at(used, regions, tested)
+    used[:, :width] &= np.arange(width)[None, :] < n_rows[:, None]
+    keep_all = used.sum(axis=1) > MASK_BITS
+    used[keep_all] = np.arange(max(width, 1))[None, :] < n_rows[keep_all][:, None]
+    new_index = np.cumsum(used, axis=1) - 1  # a kept row's index among its region's kept rows
+    new_masks = masks.copy()
+    for e in np.flatnonzero(~keep_all[regions]):
+        r = regions[e]
+        kept = np.flatnonzero(tested[e] & used[r])
+        new_masks[e] = np.uint32(np.bitwise_or.reduce(np.left_shift(np.uint64(1), new_index[r, kept].astype(np.uint64)),
+                                                       initial=np.uint64(0)))  # fmt: skip
+    keep = used[:, :width].reshape(-1)[(np.arange(width)[None, :] < n_rows[:, None]).reshape(-1)] if width else np.zeros(0, bool)
+    offsets = np.concatenate([[0], np.cumsum(used.sum(axis=1))]).astype(np.int64)
+    return offsets, rows[keep].astype(np.int32), new_masks
 
 
 def _dot(a: np.ndarray, t: np.ndarray, counter: OpCount | None) -> float:

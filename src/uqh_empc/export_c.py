@@ -178,8 +178,8 @@ def _ints(values: np.ndarray, per_line: int = 16, suffix: str = "") -> str:
     return "    " + ",\n    ".join(lines)
 
 
-def _int32(table: ControllerTable, name: str) -> np.ndarray:
-    a = table.arrays[name]
+def _int32(table: ControllerTable, name: str, values: np.ndarray | None = None) -> np.ndarray:
+    a = table.arrays[name] if values is None else values
     if a.size and (a.min() < -_INT32_MAX - 1 or a.max() > _INT32_MAX):
         raise ExportError(f"{table.loop}-{table.mode}: {name} does not fit int32")
     return a.astype(np.int64)
@@ -434,6 +434,8 @@ def _laws_files(table_set: TableSet, table: ControllerTable, precision: str,
                 layout: str) -> tuple[str, str, ControllerExport]:  # fmt: skip
     a = dict(table.arrays)
     a["tree_axis"] = table.tree_axes()
+    # only the region rows some list entry tests, the masks over them (the same tests: table_contract)
+    a["region_offsets"], a["region_rows"], a["list_masks"] = table.embedded_rows()
     resolved = layout == "fast"
     if resolved:
         a["list_row_offsets"], a["list_rows"] = table.entry_row_refs()
@@ -449,6 +451,7 @@ def _laws_files(table_set: TableSet, table: ControllerTable, precision: str,
     if int(np.prod(counts.astype(object))) * table.domain.order > _INT64_MAX:
         raise ExportError(f"{loop}-{mode}: the law index (product of the law counts) does not fit int64")
     dims = descriptor_dims(table, a["list_rows"].size if resolved else 0)
+    dims["len_region_rows"] = int(a["region_rows"].size)
     worst = worst_case_tests(table)
     # the evaluator's arrays (embedded_bytes), the box theta_lo, theta_hi (for uqh_empc_clip), the
     # axis marks and in the fast layout the resolved list rows
@@ -467,7 +470,7 @@ def _laws_files(table_set: TableSet, table: ControllerTable, precision: str,
     for name, kind in DESCRIPTOR_ARRAYS:
         if name not in a:
             continue  # the resolved rows in the compact layout: NULL
-        values = a[name] if kind != "int32" or name in DERIVED_ARRAYS else _int32(table, name)
+        values = a[name] if kind != "int32" or name in DERIVED_ARRAYS else _int32(table, name, a[name])
         body.append(_c_array(sym, name, kind, values, precision, w))
     law_offsets = ", ".join(str(int(v)) for v in _int32(table, "law_offsets"))
     values = {k: str(int(v)) for k, v in dims.items()}

@@ -132,6 +132,7 @@ def test_corrupted_descriptor_returns_bad_table(table_set, clibs):
         r, du0, _, check = _clone_eval(lib, desc, theta, lambda k: None)
         assert r >= 0 and check == 0
         n_lists, n_regions = a["list_offsets"].size - 1, a["region_offsets"].size - 1
+        n_rows = lib.shim_get_int(desc, FIELD["LEN_REGION_ROWS"])  # the embedded rows (export-c keeps the tested)
         cases = {
             "huge n_theta": _set(lib, "N_THETA", 2**31 - 1),
             "n_u 0": _set(lib, "N_U", 0),
@@ -142,7 +143,7 @@ def test_corrupted_descriptor_returns_bad_table(table_set, clibs):
             "infinite list tolerance": _set(lib, "LIST_TOL", float("inf")),
             "list offsets not from 0": _set(lib, "LIST_OFFSETS", 1),
             "list offsets not to the entries": _set(lib, "LIST_OFFSETS", int(a["list_regions"].size) + 1, n_lists),
-            "region offsets not to the rows": _set(lib, "REGION_OFFSETS", int(a["region_rows"].size) - 1, n_regions),
+            "region offsets not to the rows": _set(lib, "REGION_OFFSETS", n_rows - 1, n_regions),
             "root a leaf of no region": lambda k: (_set(lib, "NODE_HP", fmt.LEAF)(k), _set(lib, "NODE_NEXT", n_regions)(k)),
             "root a list leaf of no list": lambda k: (_set(lib, "NODE_HP", fmt.LIST_LEAF)(k), _set(lib, "NODE_NEXT", n_lists)(k)),
         }  # fmt: skip
@@ -186,7 +187,7 @@ def test_corrupted_descriptor_returns_bad_table(table_set, clibs):
         assert refs.size and lib.shim_get_int(desc, FIELD["LEN_LIST_ROWS"]) == refs.size  # the fast layout
         entries = {
             "list entry": _set(lib, "LIST_REGIONS", n_regions, int(a["list_regions"].size) - 1),
-            "region row 0": _set(lib, "REGION_ROWS", 0, int(a["region_rows"].size) - 1),
+            "region row 0": _set(lib, "REGION_ROWS", 0, n_rows - 1),
             "region row past the hyperplanes": _set(lib, "REGION_ROWS", -int(a["hyperplanes"].shape[0]) - 1),
             "region law": _set(lib, "REGION_LAW", int(np.diff(a["law_offsets"])[-1]), int(a["region_law"].size) - 1),
             # the resolved rows (fast layout): a row not its region's, a reference past the hyperplanes, offsets

@@ -42,6 +42,8 @@ def test_export_files_and_contents(table_set, tmp_path):
     report = export_c(table_set, tmp_path / "c", "double")
     names = sorted(p.name for p in (tmp_path / "c").iterdir())
     expected = {"uqh_empc_tables.h", "uqh_empc_tables.c", "uqh_empc_golden.h"}
+    if len(table_set.controllers) == table_set.config.attitude.n_modes + table_set.config.altitude.n_modes:
+        expected |= {"uqh_empc_tick_data.h", "uqh_empc_tick_data.c"}  # a whole set: the controller tick's data
     for loop, mode in table_set.controllers:
         expected |= {f"uqh_empc_{loop}_{mode}.c", f"uqh_empc_{loop}_{mode}.h"}
     assert set(names) == expected
@@ -55,6 +57,14 @@ def test_export_files_and_contents(table_set, tmp_path):
         assert c.bytes_double == embedded_bytes(table, "double") + 8 * box + axes + resolved
         assert c.bytes_float == embedded_bytes(table, "float") + 4 * box + axes + resolved
         derived = dict(zip(("list_row_offsets", "list_rows"), table.entry_row_refs()), tree_axis=table.tree_axes())
+        # the region rows some list entry tests, the masks over them: each entry tests the same rows
+        derived.update(zip(("region_offsets", "region_rows", "list_masks"), table.embedded_rows()))
+        ro, rr, masks = table.embedded_rows()
+        tested = [[int(rr[ro[r] + i]) for i in range(ro[r + 1] - ro[r]) if i >= 32 or (int(masks[e]) >> i) & 1]
+                  for e, r in enumerate(table.arrays["list_regions"].tolist())]  # fmt: skip
+        offsets, refs = table.entry_row_refs()
+        assert [x for row in tested for x in row] == refs.tolist() and [len(x) for x in tested] == np.diff(offsets).tolist()
+        assert rr.size <= table.arrays["region_rows"].size
         body = (tmp_path / "c" / f"{c.symbol}.c").read_text()
         # every array of the descriptor reads back exactly (floats as the table's doubles)
         for name, kind in FIELDS:

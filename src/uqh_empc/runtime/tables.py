@@ -255,6 +255,18 @@ class ControllerTable(TableBase):
         np.cumsum(np.bincount(entry[tested], minlength=offsets.size - 1), out=offsets[1:])
         return offsets, self.arrays["region_rows"][row[tested]].astype(np.int64)
 
+    def embedded_rows(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(region_offsets, region_rows, list_masks)`` as embedded (``export-c``): only the region rows
+        some list entry tests (:func:`mpt.table_contract.tested_rows_only`: the same tests, fewer rows)."""
+        pruned = self.__dict__.get("_embedded_rows")
+        if pruned is None:
+            a = self.arrays
+            pruned = contract.tested_rows_only(a["region_offsets"], a["region_rows"], a["list_regions"], a["list_masks"])
+            for array in pruned:
+                array.setflags(write=False)
+            self.__dict__["_embedded_rows"] = pruned
+        return pruned
+
     def entry_violation(self, e: int, t: np.ndarray) -> float:
         """Largest violation of the rows list entry ``e`` tests (its region's rows under its mask) at ``t``."""
         return float(self._worst_violation(np.array([e]), t[None, :])[0])
@@ -693,6 +705,9 @@ def embedded_bytes(table: TableBase, precision: str = "double", representation: 
     if representation == "active-set" and not hasattr(table, "representative"):
         return int(sum(a[name].size * (width or size) for name, width in EMBEDDED_ACTIVE_SET.items()))
     names = EMBEDDED_MAPPED if hasattr(table, "representative") else EMBEDDED_ARRAYS
+    if names is EMBEDDED_ARRAYS:  # the region rows as embedded: only those some list entry tests
+        a = dict(a)
+        a["region_offsets"], a["region_rows"], a["list_masks"] = table.embedded_rows()
     total = 0
     for name in names:
         total += a[name].size * (size if a[name].dtype.kind == "f" else 4)  # indices int32, masks uint32
