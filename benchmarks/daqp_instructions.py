@@ -83,7 +83,7 @@ def fetch_daqp_sources(cache_dir: Path | None = None) -> Path:
     cache_dir.mkdir(parents=True, exist_ok=True)
     sdist = cache_dir / f"daqp-{DAQP_VERSION}.tar.gz"
     if not sdist.is_file():
-        cmd = [sys.executable, "-m", "pip", "download", f"daqp=={DAQP_VERSION}", "--no-binary", ":all:",
+        cmd = [sys.executable, "-m", "pip", "download", f"daqp=={DAQP_VERSION}", "--no-binary", "daqp",
                "--no-deps", "--quiet", "-d", str(cache_dir)]  # fmt: skip
         done = subprocess.run(cmd, capture_output=True, text=True)
         if done.returncode != 0 or not sdist.is_file():

@@ -25,7 +25,7 @@ For every stored controller of a table set (the symmetric seed set by default):
 Usage::
 
     python benchmarks/small_tables.py [--tables tables/seed] [--samples 100000]
-        [--json results/small_tables.json]
+        [--json results/small_tables.json] [--sizes-only]
 """
 
 from __future__ import annotations
@@ -59,7 +59,7 @@ def compiled_bytes(tables, representation: str, layout: str = "compact") -> dict
     out = {}
     with tempfile.TemporaryDirectory(prefix="small-tables-") as tmp:
         export_c(tables, tmp, "float", layout=layout)
-        for c in sorted(Path(tmp).glob("uqh_empc_*_*.c")):
+        for c in sorted([*Path(tmp).glob("uqh_empc_attitude_*.c"), *Path(tmp).glob("uqh_empc_altitude_*.c")]):
             obj = c.with_suffix(".o")
             subprocess.run(["gcc", "-std=c99", "-O2", "-DUQH_EMPC_STORAGE_FLOAT", f"-I{ROOT / 'runtime'}", f"-I{tmp}",
                             "-c", str(c), "-o", str(obj)], check=True)  # fmt: skip
@@ -121,6 +121,7 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--samples", type=int, default=100_000)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--json", type=Path, default=None)
+    ap.add_argument("--sizes-only", action="store_true", help="only the compiled data sizes (seconds, no callgrind)")
     args = ap.parse_args(argv)
     t0 = time.perf_counter()
     sets = {rep: load_tables(args.tables, rep) for rep in contract.REPRESENTATIONS}
@@ -130,7 +131,7 @@ def main(argv: list[str] | None = None) -> dict:
     totals = {f"{rep} ({layout})": sum(v.values()) for (rep, layout), v in sizes.items()}
     stored = [k for k in sets["laws"].controllers if sets["laws"].manifest_entry(*k)["representative"] == k[1]]
     rows = []
-    for loop, mode in stored:
+    for loop, mode in [] if args.sizes_only else stored:
         name = f"{loop}-{mode}"
         laws = sets["laws"].controller(loop, mode)
         lo, hi = laws.arrays["theta_lo"], laws.arrays["theta_hi"]
