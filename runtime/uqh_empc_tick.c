@@ -7,12 +7,10 @@
 #include <math.h>
 
 #ifdef UQH_EMPC_USE_FLOAT
-#define R_COS cosf
 #define R_SQRT sqrtf
 #define R_FMOD fmodf
 #define R_PI 3.14159265358979323846f
 #else
-#define R_COS cos
 #define R_SQRT sqrt
 #define R_FMOD fmod
 #define R_PI 3.14159265358979323846
@@ -31,6 +29,73 @@ static int real_is_finite(uqh_empc_real v)
 static uqh_empc_real clamp(uqh_empc_real v, uqh_empc_real lo, uqh_empc_real hi)
 {
     return v < lo ? lo : (v > hi ? hi : v);
+}
+
+/* cos by IEEE double operations only (no libm cos; in double in every build): the same result on
+ * every platform and C library, so a firmware's commands equal the host build's bit for bit.
+ * |x| <= 1e5: k = the nearest integer of x / (pi / 2), r = x - k pi / 2 with pi / 2 in three
+ * parts of 33, 33 and 53 bits (k times either of the first two is exact); larger |x| is first
+ * reduced exactly by fmod to (-2 pi, 2 pi) with respect to the double nearest 2 pi (a shift of
+ * the angle below 2.5e-16 per turn). Then on |r| <= pi / 4 the Taylor series of cos and sin to
+ * r^18 and r^19 (remainders below 1e-20) in Horner form: within a few units in the last place. */
+#define PIO2_1 1.57079632673412561417e+00
+#define PIO2_2 6.07710050630396597660e-11
+#define PIO2_3 2.02226624879595063154e-21
+#define TWO_PI 6.28318530717958647693
+
+static double taylor_cos(double r)
+{
+    const double z = r * r;
+    double p = 1.0 / 6402373705728000.0; /* 1 / 18! */
+    p = -1.0 / 20922789888000.0 + z * p; /* -1 / 16! */
+    p = 1.0 / 87178291200.0 + z * p;
+    p = -1.0 / 479001600.0 + z * p;
+    p = 1.0 / 3628800.0 + z * p;
+    p = -1.0 / 40320.0 + z * p;
+    p = 1.0 / 720.0 + z * p;
+    p = -1.0 / 24.0 + z * p;     /* -(1/4! - z/6! + ...) */
+    return 1.0 - (0.5 * z + z * z * p);
+}
+
+static double taylor_sin(double r)
+{
+    const double z = r * r;
+    double p = -1.0 / 121645100408832000.0; /* -1 / 19! */
+    p = 1.0 / 355687428096000.0 + z * p;
+    p = -1.0 / 1307674368000.0 + z * p;
+    p = 1.0 / 6227020800.0 + z * p;
+    p = -1.0 / 39916800.0 + z * p;
+    p = 1.0 / 362880.0 + z * p;
+    p = -1.0 / 5040.0 + z * p;
+    p = 1.0 / 120.0 + z * p;
+    p = -1.0 / 6.0 + z * p;
+    return r + r * z * p;
+}
+
+uqh_empc_real uqh_empc_cos(uqh_empc_real angle)
+{
+    double x = (double)angle, q, r, kd;
+    long k;
+    if (!(x - x == 0.0)) {
+        return (uqh_empc_real)(x - x); /* NaN for a NaN or infinite angle */
+    }
+    if (x > 1e5 || x < -1e5) {
+        x = fmod(x, TWO_PI);
+    }
+    q = x * (1.0 / PIO2_1);
+    k = (long)(q < 0.0 ? q - 0.5 : q + 0.5); /* |k| <= 63662 */
+    kd = (double)k;
+    r = ((x - kd * PIO2_1) - kd * PIO2_2) - kd * PIO2_3;
+    switch ((int)(((k % 4) + 4) % 4)) {
+    case 0:
+        return (uqh_empc_real)taylor_cos(r);
+    case 1:
+        return (uqh_empc_real)-taylor_sin(r);
+    case 2:
+        return (uqh_empc_real)-taylor_cos(r);
+    default:
+        return (uqh_empc_real)taylor_sin(r);
+    }
 }
 
 uqh_empc_real uqh_empc_wrap_angle(uqh_empc_real angle)
@@ -483,7 +548,7 @@ static int hold(uqh_empc_tick_state *s, int status, uqh_empc_command *c)
         s->att_initialized = s->alt_initialized = 0;
     }
     if (s->att_initialized) {
-        const uqh_empc_real c_hat = R_COS(s->att_x[0]) * R_COS(s->att_x[2]);
+        const uqh_empc_real c_hat = uqh_empc_cos(s->att_x[0]) * uqh_empc_cos(s->att_x[2]);
         record_estimate(s, c);
         att_time_update(s, s->mode_att ? s->mode_att : 1, s->u_last + 1);
         alt_time_update(s, c_hat, s->u_last[0]);
@@ -547,12 +612,12 @@ static void measurement_update(uqh_empc_tick_state *s, const uqh_empc_measuremen
     uqh_empc_real c_hat;
     if (!s->att_initialized) {
         att_initialize(s, y);
-        c_hat = R_COS(m->phi) * R_COS(m->theta);
+        c_hat = uqh_empc_cos(m->phi) * uqh_empc_cos(m->theta);
         alt_initialize(s, m->has_sonar, m->sonar * c_hat);
         return;
     }
     att_measurement_update(s, y);
-    c_hat = R_COS(s->att_x[0]) * R_COS(s->att_x[2]);
+    c_hat = uqh_empc_cos(s->att_x[0]) * uqh_empc_cos(s->att_x[2]);
     alt_scalar_update(s, 2, m->z_accel - vertical_accel(s->data, c_hat, s->u_last[0]) - s->alt_x[2],
                       s->data->alt_r_accel);
     if (m->has_sonar) {
@@ -585,7 +650,7 @@ int uqh_empc_controller_step(uqh_empc_tick_state *s, const uqh_empc_measurement 
     }
     command_defaults(c);
     record_estimate(s, c);
-    c_hat = R_COS(s->att_x[0]) * R_COS(s->att_x[2]);
+    c_hat = uqh_empc_cos(s->att_x[0]) * uqh_empc_cos(s->att_x[2]);
 
     /* 2) mode selection */
     j_att = uqh_empc_attitude_mode(d->switching, s->att_x[1], s->att_x[3], s->mode_att);

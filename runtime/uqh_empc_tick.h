@@ -15,7 +15,8 @@
  * Everything the tick needs is constant data (uqh_empc_tick_data, written by `uqh-empc export-c`
  * beside the tables as uqh_empc_tick in uqh_empc_tick_data.c, or built by the Python native backend); the state
  * (uqh_empc_tick_state) is the caller's: no malloc, no global state, reentrant for distinct
- * states. Needs <math.h> (cos, sqrt, fmod) besides uqh_empc.h. Compute precision uqh_empc_real
+ * states. Needs <math.h> (sqrt, fmod: both exact in IEEE arithmetic; cos is the tick's own,
+ * uqh_empc_cos, so the commands are the same bits on every C library) besides uqh_empc.h. Compute precision uqh_empc_real
  * (UQH_EMPC_USE_FLOAT: float). The build options are those of uqh_empc.h.
  */
 #ifndef UQH_EMPC_TICK_H
@@ -154,6 +155,9 @@ int uqh_empc_controller_step(uqh_empc_tick_state *s, const uqh_empc_measurement 
 
 /** The mixer of section 1.3: per-motor saturation of U_cmd into U; returns the saturated bits. */
 uint32_t uqh_empc_mix(const uqh_empc_tick_data *d, const uqh_empc_real *u_cmd, uqh_empc_real *u);
+
+/** cos(x) by IEEE operations only (the same bits on every platform; within 2 ulp of cos). */
+uqh_empc_real uqh_empc_cos(uqh_empc_real x);
 
 /** angle wrapped to (-pi, pi] (uqh_empc.runtime.estimator.wrap_angle). */
 uqh_empc_real uqh_empc_wrap_angle(uqh_empc_real angle);

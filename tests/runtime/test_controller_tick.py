@@ -237,3 +237,22 @@ def test_the_tick_builds_as_cxx_and_without_warnings(cc, tmp_path):
     if cxx:
         run([cxx, "-x", "c++", "-std=c++11", "-Wall", "-Wextra", "-Werror", f"-I{RUNTIME}", "-c", str(TICK),
              "-o", str(tmp_path / "tick_cxx.o")])  # fmt: skip
+
+
+def test_the_tick_cos_is_within_two_ulp_of_libm():
+    """``uqh_empc_cos`` (IEEE operations only, so every platform gets the same bits) against math.cos."""
+    _native_available()
+    from uqh_empc.runtime import native
+
+    fn = native._library().uqh_empc_cos
+    fn.restype, fn.argtypes = ctypes.c_double, [ctypes.c_double]
+    rng = np.random.default_rng(20240611)
+    xs = np.concatenate([rng.uniform(-4.0, 4.0, 20000), rng.uniform(-1e4, 1e4, 5000), rng.uniform(-1e7, 1e7, 200),
+                         [0.0, -0.0, math.pi, -math.pi / 2, 1e-300, 5e-324]])  # fmt: skip
+    for x in xs:
+        got, ref = fn(float(x)), math.cos(float(x))
+        if abs(x) <= 1e5:
+            assert abs(got - ref) <= 2 * math.ulp(max(abs(ref), 2.0**-30)), (x, got, ref)
+        else:  # reduced by fmod with the double nearest 2 pi: 2.5e-16 per turn
+            assert abs(got - ref) <= 2.5e-16 * abs(x) / (2 * math.pi) + 1e-15, (x, got, ref)
+    assert math.isnan(fn(math.inf)) and math.isnan(fn(math.nan)) and fn(1e300) == fn(1e300)
