@@ -44,7 +44,7 @@ from mpt.table_contract import canonical_elements
 from mpt.tolerances import Tolerances
 
 __all__ = [
-    "SymmetryError", "SignedPermutation", "Block", "ProblemMap", "block_maps", "map_error", "find_maps",
+    "SymmetryError", "SignedPermutation", "Block", "ProblemMap", "block_maps", "map_error", "image", "find_maps",
     "Orbits", "find_orbits", "FundamentalDomain", "regions_meeting",
 ]  # fmt: skip
 
@@ -308,6 +308,37 @@ def map_error(source: MPQP, target: MPQP, mapping: ProblemMap) -> float:
         (lo, target.theta_lo), (hi, target.theta_hi),
     ]  # fmt: skip
     return max(_close(a, b) for a, b in pairs)
+
+
+def image(source: MPQP, mapping: ProblemMap) -> MPQP:
+    """The exact image of ``source`` under ``mapping`` (the mpQP that :func:`map_error` compares with).
+
+    Signed permutations are exact in floating point: ``H' = P H P'``, ``f' = P f``, ``F' = P F T'``,
+    the rows ``G' = (G P')[rows]``, ``w' = w[rows]``, ``S' = (S T')[rows]`` and the box mapped by ``T``.
+
+    Parameters
+    ----------
+    source : MPQP
+    mapping : ProblemMap
+        Of ``source``'s dimensions.
+
+    Returns
+    -------
+    MPQP
+
+    Raises
+    ------
+    SymmetryError
+        If the map's dimensions are not the problem's.
+    """
+    if not isinstance(source, MPQP):
+        raise TypeError(f"source must be an mpt.MPQP; got {type(source).__name__}")
+    T, P, pi = mapping.theta, mapping.z, mapping.rows
+    if (T.n, P.n, pi.shape[0]) != (source.n_theta, source.n_z, source.n_constraints):
+        raise SymmetryError("the map must have the problem's dimensions")
+    lo, hi = _box_image(T, source.theta_lo, source.theta_hi)
+    return MPQP(H=P.apply(P.apply(source.H).T).T, f=P.apply(source.f), F=T.apply(P.apply(source.F.T).T),
+                G=P.apply(source.G)[pi], w=source.w[pi], S=T.apply(source.S)[pi], theta_lo=lo, theta_hi=hi)  # fmt: skip
 
 
 def find_maps(source: MPQP, target: MPQP, blocks: Sequence[Block], tolerances: Tolerances | None = None) -> list[ProblemMap]:

@@ -35,13 +35,14 @@ Constraint rows, in order:
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from mpt import MPQP
-from mpt.symmetry import Block
+from mpt.symmetry import Block, find_maps, image
 from uqh_empc.config import Config
 from uqh_empc.loops import loop_spec
 from uqh_empc.pwa import Mode, mode as get_mode
@@ -534,5 +535,25 @@ def condense(config: Config, loop: str, mode: int) -> tuple[MPQP, ParameterLayou
     problem : mpt.MPQP
         Attitude: 7 decisions, 12 parameters, 43 rows; altitude: 3, 5, 35 (seed config).
     layout : ParameterLayout
+
+    Notes
+    -----
+    A mode whose mpQP is the image of an earlier mode's under a signed permutation of the loop's
+    axes (:func:`mpt.symmetry.find_maps`, within ``Tolerances.image``) gets that image exactly,
+    of the first such mode (the orbit's representative) under the first such map (decision S-2):
+    the symmetric tables, a ``--symmetry off`` build and the online reference then solve the same
+    numbers, which the condensing's rounding in another order would leave 1e-13 apart.
     """
-    return condense_spec(mpc_spec(config, loop, mode))
+    return _condensed(config, loop, int(mode))
+
+
+@functools.lru_cache(maxsize=64)
+def _condensed(config: Config, loop: str, mode: int) -> tuple[MPQP, ParameterLayout]:
+    """:func:`condense` (cached: both results are immutable)."""
+    problem, layout = condense_spec(mpc_spec(config, loop, mode))
+    for earlier in range(1, mode):
+        source, _ = _condensed(config, loop, earlier)
+        maps = find_maps(source, problem, layout.axis_blocks())
+        if maps:
+            return image(source, maps[0]), layout
+    return problem, layout

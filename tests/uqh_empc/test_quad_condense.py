@@ -169,3 +169,32 @@ def test_condense_rejects_bad_arguments(seed):
         condense(seed, "yaw", 1)
     with pytest.raises(ValueError, match="mode"):
         condense(seed, "altitude", 3)
+
+
+def test_images_of_an_earlier_mode_are_exact(seed):
+    """Decision S-2: a mode whose mpQP is an image of an earlier one's is that image exactly."""
+    from mpt.symmetry import find_maps, image, map_error
+    from uqh_empc.mpc import condense_spec, mpc_spec
+
+    problems = [condense(seed, "attitude", j) for j in range(1, seed.attitude.n_modes + 1)]
+    blocks = problems[0][1].axis_blocks()
+    representative = {1: 1, 2: 2, 3: 2, 4: 2, 5: 2, 6: 6, 7: 6, 8: 6, 9: 6}  # the seed's orbits
+    moved = []
+    for j, r in representative.items():
+        raw, _ = condense_spec(mpc_spec(seed, "attitude", j))
+        got = problems[j - 1][0]
+        if r == j:
+            assert np.array_equal(got.H, raw.H) and np.array_equal(got.S, raw.S)  # untouched
+            continue
+        maps = find_maps(problems[r - 1][0], got, blocks)
+        assert maps and map_error(problems[r - 1][0], got, maps[0]) == 0.0
+        raw_error = map_error(problems[r - 1][0], raw, maps[0])  # what the condensing gave
+        assert raw_error <= 1e-12
+        moved.append(raw_error > 0.0)
+        assert map_error(raw, got, find_maps(raw, got, ())[0]) <= 1e-12  # moved by rounding only
+        exact = image(problems[r - 1][0], maps[0])
+        assert np.array_equal(exact.F, got.F) and np.array_equal(exact.G, got.G)
+    assert any(moved)  # the roll-pitch swaps: rounded in another order (1e-13), now exact
+    # altitude modes are not images of each other: untouched
+    a1, a2 = condense(seed, "altitude", 1)[0], condense_spec(mpc_spec(seed, "altitude", 2))[0]
+    assert np.array_equal(condense(seed, "altitude", 2)[0].H, a2.H) and not find_maps(a1, a2, ())

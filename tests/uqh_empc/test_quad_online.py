@@ -86,7 +86,10 @@ def test_refinement_is_needed_and_verified(seed, rng):
         other = plain.solve(theta)
         assert solution.verified and not other.verified
         refined += solution.refined and not solution.polished
-        assert solution.objective <= other.objective + 1e-9 * max(1.0, abs(other.objective))
+        # no worse than OSQP's unrefined answer where that one is feasible (an infeasible answer, by
+        # up to 3e-9 at these samples, may have a lower objective than the optimum)
+        if np.min(problem.constraint_slack(other.z, theta)) >= 0.0:
+            assert solution.objective <= other.objective + 1e-9 * max(1.0, abs(other.objective))
         assert np.min(problem.constraint_slack(solution.z, theta)) >= -1e-9
     assert refined > 0
 

@@ -64,7 +64,7 @@ class _no_exit:
          "--seed must be a non-negative integer"),
         (["simulate", "--scenario", "S1", "--seed", "one", "--controller", "online"], "got 'one'"),
         (["simulate", "--controller", "online"], "--scenario is required"),
-        (["simulate", "--scenario", "S1", "--controller", "magic"], "--controller must be 'explicit' or 'online'"),
+        (["simulate", "--scenario", "S1", "--controller", "magic"], "--controller must be 'explicit', 'explicit-c' or 'online'"),
         (["simulate", "--all", "--scenario", "S1"], "cannot be combined with --all"),
         (["simulate", "--all", "--csv", "x.csv"], "need a single run"),
     ],
