@@ -56,9 +56,16 @@ static double *doubles(int count)
     return malloc((size_t)(count > 0 ? count : 1) * sizeof(double));
 }
 
-int backend_init(void)
+int backend_kind(void)
+{
+    return REPLAY_KIND_FIRST_MOVE;
+}
+
+int backend_init(int argc, char **argv)
 {
     int k, i;
+    (void)argc;
+    (void)argv;
     if (daqp_n_problems > MAX_PROBLEMS) {
         return 1;
     }

@@ -15,6 +15,7 @@
 #include "uqh_empc_tables.h"
 
 #include "backend.h"
+#include "fmt_real.h"
 
 struct backend_job {
     const char *label;
@@ -39,9 +40,16 @@ const char *backend_info(void)
     return "tables " UQH_EMPC_TABLES_SHA256 " storage " UQH_EMPC_TABLES_PRECISION;
 }
 
-int backend_init(void)
+int backend_kind(void)
+{
+    return REPLAY_KIND_FIRST_MOVE;
+}
+
+int backend_init(int argc, char **argv)
 {
     int j;
+    (void)argc;
+    (void)argv;
     for (j = 0; j < UQH_EMPC_N_ATTITUDE_MODES; ++j) {
         if (uqh_empc_check(uqh_empc_attitude[j]) != UQH_EMPC_STATUS_OK) {
             return 1;
@@ -103,19 +111,10 @@ const char *backend_label(const backend_job *job)
 
 char *backend_result(const backend_job *job, char *p)
 {
-    int j;
     p = fmt_int(p, job->mode);
     *p++ = ' ';
     p = fmt_int(p, job->status);
     *p++ = ' ';
     p = fmt_int(p, job->status == UQH_EMPC_STATUS_OK ? job->law : -1);
-    for (j = 0; j < job->c->n_u; ++j) {
-        *p++ = ' ';
-#ifdef UQH_EMPC_USE_FLOAT
-        p = fmt_float_bits(p, job->du0[j]);
-#else
-        p = fmt_double_bits(p, job->du0[j]);
-#endif
-    }
-    return p;
+    return fmt_reals(p, job->du0, job->c->n_u);
 }

@@ -1,7 +1,7 @@
 /*
  * The empty backend: no jobs. Its image is the scaffold alone (start-up, semihosting, the
  * replay loop), whose flash and RAM the driver subtracts from the other images' to give what
- * the explicit tables or DAQP add.
+ * the explicit tables, DAQP or the tick add. It reads a replay of any kind.
  */
 #include <stddef.h>
 
@@ -13,7 +13,14 @@ struct backend_job {
 
 const char *backend_name(void) { return "null"; }
 const char *backend_info(void) { return "-"; }
-int backend_init(void) { return 0; }
+int backend_kind(void) { return 0; }
+
+int backend_init(int argc, char **argv)
+{
+    (void)argc;
+    (void)argv;
+    return 0;
+}
 
 int backend_jobs(const replay_tick *tick, backend_job **jobs)
 {

@@ -1,13 +1,15 @@
 """The replay firmware of ``benchmarks/embedded`` on QEMU's MPS2 boards (``benchmarks/embedded_target.py``).
 
 The first 50 ticks of scenario S5 (attitude modes 1 and 3, altitude mode 2: a mapped edge mode
-and the tilted altitude mode) recorded from the Python closed loop on the seed's active-set
-tables, replayed through the explicit first move and through DAQP on the Cortex-M7 (double) and
-the Cortex-M4F (float) images: the target's results must be the host build's bytes, the host
-build must agree bit for bit with the host harnesses of ``benchmarks/``, and the reports must be
-sane. Needs ``arm-none-eabi-gcc`` (with newlib) and ``qemu-system-arm``; skipped without them.
-About 30 s with the builds (cached in ``~/.cache/uqh-empc/embedded`` afterwards), a few seconds
-after.
+and the tilted altitude mode) recorded from the numpy closed loop on the seed's active-set
+tables, replayed through the whole controller tick (and the tick with its first moves
+replayed), through the explicit first move and through DAQP on the Cortex-M7 (double compute,
+float and double storage) and the Cortex-M4F (float) images: the target's results must be the
+host build's bytes, the host builds must agree bit for bit with ``runtime/example/replay_tick.c``
+and the host harnesses of ``benchmarks/``, the double tick with the numpy controller within
+1e-12, and the reports must be sane. Needs ``arm-none-eabi-gcc`` (with newlib) and
+``qemu-system-arm``; skipped without them. About 30 s with the builds (cached in
+``~/.cache/uqh-empc/embedded`` afterwards), a few seconds after.
 """
 
 from __future__ import annotations
@@ -73,7 +75,7 @@ def cache_dir(et, tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="module")
 def replay(et):
-    return et.record_replay(SCENARIO, seed=0, ticks=TICKS)
+    return et.record_tick_replay(SCENARIO, seed=0, ticks=TICKS)
 
 
 @pytest.fixture(scope="module")
@@ -85,6 +87,8 @@ def report(et, replay, cache_dir, tmp_path_factory):
 def test_the_replay_holds_clipped_parameters_of_both_loops(et, replay):
     from uqh_empc.runtime import Controller, load_tables
 
+    assert len(replay) == TICKS and replay.recording.altitude
+    replay = replay.first_move
     assert len(replay) == TICKS
     assert np.all(replay.mode_att > 0) and np.all(replay.mode_alt > 0)
     assert set(replay.mode_att.tolist()) == {1, 3} and set(replay.mode_alt.tolist()) == {2}
@@ -99,16 +103,43 @@ def test_target_results_equal_the_host_build_bit_for_bit(report):
         assert entry["bit_equal"] == {"explicit": True, "daqp": True}, name
 
 
+def test_the_tick_on_both_cores_equals_its_host_build_bit_for_bit(et, report):
+    for name, entry in report["targets"].items():
+        variants = {f"active-set-{p}" for p in et.TARGETS[name].tick_precisions}
+        assert set(entry["ticks"]) == variants, name
+        for key, v in entry["ticks"].items():
+            assert v["bit_equal"] == {"tick": True, "tick_rest": True}, (name, key)
+            assert v["rest_equals_tick"], (name, key)  # the replayed first moves: the same commands
+
+
+FIRST_MOVE_CHECKS = {"explicit-active-set-double", "explicit-active-set-float", "daqp"}
+TICK_CHECKS = {f"{b}-active-set-{p}" for b in ("tick", "tick_rest") for p in ("double", "float-storage", "float")}
+
+
 def test_the_host_build_equals_the_host_harnesses_and_the_python_loop(report):
     checks = report["crosscheck"]
-    assert set(checks) == {"explicit-double", "explicit-float", "daqp-double"}
-    for name, check in checks.items():
+    assert set(checks) == FIRST_MOVE_CHECKS | TICK_CHECKS
+    for name in FIRST_MOVE_CHECKS:
+        check = checks[name]
         if "skipped" in check:  # the harnesses need valgrind's headers
             continue
         assert check["harness_mismatches"] == 0, name
-    double = checks["explicit-double"]
+    double = checks["explicit-active-set-double"]
     if "skipped" not in double:
         assert double["law_equal_python"] == double["law_total"] == 2 * TICKS
+
+
+def test_the_host_tick_equals_replay_tick_c_and_the_numpy_controller(et, report):
+    for name in TICK_CHECKS:
+        check = report["crosscheck"][name]
+        assert check["replay_tick_c"] == {"ticks": TICKS, "mismatches": 0}, name
+        py = check["python"]
+        assert py["ticks"] == TICKS and set(py["equal"].values()) == {TICKS}, name  # modes, laws, statuses
+        if name.endswith("-double"):
+            assert py["max_abs_dU"] <= et.NUMPY_TOL, name
+        else:
+            assert 0 < py["max_dU_over_range"] <= et.FLOAT_RANGE_TOL, name
+    assert et.failures(report) == []
 
 
 def test_every_evaluation_succeeds(report):
@@ -153,16 +184,50 @@ def test_the_memory_reports_are_sane(report):
         assert all(v == 0 for v in entry["warnings"].values()), name
 
 
+def test_the_tick_reports_are_sane(report):
+    m7, m4 = report["targets"]["m7"], report["targets"]["m4"]
+    for entry in (m7, m4):
+        assert entry["daqp_per_tick"]["n"] == TICKS
+        for key, v in entry["ticks"].items():
+            pt, runs, sizes = v["per_tick"], v["runs"], v["sizes"]
+            for what in ("tick", "rest", "first_moves", "daqp", "online"):
+                s = pt[what]
+                assert s["n"] == TICKS and 0 < s["min"] <= s["median"] <= s["max"] < 10_000_000, (key, what)
+            assert pt["online"]["max"] <= pt["daqp"]["max"] + pt["rest"]["max"]
+            # the attitude filter's start-up recursion (decision O-3) runs through all of the first 50 ticks
+            assert v["startup_ticks"] == TICKS and v["per_tick_after_startup"]["tick"]["n"] == 0
+            assert runs["tick"]["statuses"] == runs["tick_rest"]["statuses"] == {"0": TICKS}
+            assert runs["tick"]["jobs"] == runs["tick_rest"]["jobs"] == TICKS
+            assert runs["tick"]["heap_used"] == runs["tick_rest"]["heap_used"] == 0
+            for backend in ("tick", "tick_rest"):
+                r = runs[backend]
+                assert entry["runs"]["null"]["bracket_stack"] < r["stack_per_call_max"] < r["stack_high_water"]
+                assert 0 < r["bracket_overhead"] < 50
+            assert v["fits_code_memory"] and v["fits_flash_2mb"] and sizes["tick"]["flash"] < CODE_MEMORY
+            comps = v["components"]
+            assert comps["tables"]["flash"] > 300_000 and comps["tick"]["flash"] > 0 and comps["tick data"]["flash"] > 0
+            assert sum(c["flash"] for c in comps.values()) == sizes["tick"]["flash"]
+            assert 0 <= comps["other"]["flash"] < 1024  # alignment: the link map accounts for the rest
+            assert 0 < v["rest_of_tick_flash"] < sizes["tick"]["net_flash"] - comps["tables"]["flash"]
+            assert v["online"]["net_flash"] == entry["sizes"]["daqp"]["net_flash"] + v["rest_of_tick_flash"]
+            assert all(r > 0 for k, r in v["ratios"].items() if not k.endswith("_after_startup"))
+            assert all(n == 0 for n in v["warnings"].values()), key
+    # the M4F computes in float, and in software the double cos and active-set KKT part
+    assert m4["ticks"]["active-set-float"]["per_tick"]["tick"]["median"] > (
+        2 * m7["ticks"]["active-set-float-storage"]["per_tick"]["tick"]["median"])
+
+
 def test_the_counts_do_not_depend_on_the_icount_shift(et, report, replay, cache_dir, tmp_path):
     """2^8 and 2^10 ns per instruction: the same whole instruction counts (the timer resolves them)."""
-    et.write_replay(tmp_path / "replay.bin", replay)
-    build = et.build_image("m7", "explicit", cache_dir)
-    counts = [et.summarize(et.run_target(build, tmp_path / "replay.bin", tmp_path, shift), shift)["_instructions"]
+    et.write_tick_replay(tmp_path / "replay.txt", replay.recording)
+    build = et.build_image("m7", "tick", cache_dir)
+    counts = [et.summarize(et.run_target(build, tmp_path / "replay.txt", tmp_path, shift), shift)["_instructions"]
               for shift in (8, 10)]  # fmt: skip
-    assert np.array_equal(counts[0], counts[1])
+    assert len(counts[0]) == TICKS and np.array_equal(counts[0], counts[1])
 
 
 def test_the_report_formats(et, report):
     text = et.format_report(report)
     assert "host == target bit for bit: explicit True, DAQP True" in text
     assert "m7: Cortex-M7" in text and "m4: Cortex-M4F" in text
+    assert text.count("host == target bit for bit: tick True, rest True; rest == tick: True") == 3
