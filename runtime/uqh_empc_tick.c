@@ -205,13 +205,13 @@ static int att_transient_gain(uqh_empc_tick_state *s, uqh_empc_real *gain)
             cp[i * NA + j] = p[i * NA + j];
         }
     }
-    for (i = 0; i < NA; ++i) {
-        for (j = 0; j < NA; ++j) {
+    for (i = 0; i < NA; ++i) { /* P - L C P is symmetric: its upper triangle, mirrored */
+        for (j = i; j < NA; ++j) {
             uqh_empc_real v = (uqh_empc_real)0.0;
             for (k = 0; k < NX; ++k) {
                 v += gain[i * NX + k] * cp[k * NA + j];
             }
-            p_new[i * NA + j] = p[i * NA + j] - v;
+            p_new[i * NA + j] = p_new[j * NA + i] = p[i * NA + j] - v;
         }
     }
     for (i = 0; i < NA * NA; ++i) {
@@ -272,33 +272,36 @@ static void att_time_update(uqh_empc_tick_state *s, int j, const uqh_empc_real *
     if (s->att_transient) {
         const uqh_empc_real *steady = d->att_steady + (size_t)(j - 1) * NA * NA;
         uqh_empc_real diff = (uqh_empc_real)0.0, scale = (uqh_empc_real)0.0;
+        int nz[NA][NA], n_nz[NA]; /* the nonzero columns of each row of A (its zero terms add nothing) */
+        for (i = 0; i < NA; ++i) {
+            n_nz[i] = 0;
+            for (k = 0; k < NA; ++k) {
+                if (a[i * NA + k] != (uqh_empc_real)0.0) {
+                    nz[i][n_nz[i]++] = k;
+                }
+            }
+        }
         for (i = 0; i < NA; ++i) { /* A P */
             for (l = 0; l < NA; ++l) {
                 uqh_empc_real v = (uqh_empc_real)0.0;
-                for (k = 0; k < NA; ++k) {
-                    v += a[i * NA + k] * s->att_p[k * NA + l];
+                for (k = 0; k < n_nz[i]; ++k) {
+                    v += a[i * NA + nz[i][k]] * s->att_p[nz[i][k] * NA + l];
                 }
                 ap[i * NA + l] = v;
             }
         }
-        for (i = 0; i < NA; ++i) { /* (A P) A' + Q */
-            for (l = 0; l < NA; ++l) {
+        for (i = 0; i < NA; ++i) { /* (A P) A' + Q: symmetric, its upper triangle mirrored */
+            for (l = i; l < NA; ++l) {
                 uqh_empc_real v = (uqh_empc_real)0.0;
-                for (k = 0; k < NA; ++k) {
-                    v += ap[i * NA + k] * a[l * NA + k];
+                for (k = 0; k < n_nz[l]; ++k) {
+                    v += ap[i * NA + nz[l][k]] * a[l * NA + nz[l][k]];
                 }
-                s->att_p[i * NA + l] = v + (i == l ? d->att_q[i] : (uqh_empc_real)0.0);
+                v += i == l ? d->att_q[i] : (uqh_empc_real)0.0;
+                s->att_p[i * NA + l] = s->att_p[l * NA + i] = v;
             }
         }
-        for (i = 0; i < NA; ++i) { /* symmetrise, then the distance to the steady state */
-            for (l = 0; l < NA; ++l) {
-                uqh_empc_real v = (uqh_empc_real)0.5 * (s->att_p[i * NA + l] + s->att_p[l * NA + i]);
-                ap[i * NA + l] = v;
-            }
-        }
-        for (i = 0; i < NA * NA; ++i) {
-            uqh_empc_real e = ap[i] - steady[i], m = steady[i];
-            s->att_p[i] = ap[i];
+        for (i = 0; i < NA * NA; ++i) { /* the distance to the mode's steady state */
+            uqh_empc_real e = s->att_p[i] - steady[i], m = steady[i];
             e = e < (uqh_empc_real)0.0 ? -e : e;
             m = m < (uqh_empc_real)0.0 ? -m : m;
             diff = e > diff ? e : diff;

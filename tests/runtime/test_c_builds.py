@@ -15,7 +15,7 @@ import pytest
 
 from mpt.tree import walk as tree_walk
 
-from crt_support import AVX_LANES_FLAGS, FIELD, FIELDS, RUNTIME, SEED, SHIM_DIR, STRICT, avx_runs, data_sources, run, sample_box
+from crt_support import AVX_LANES_FLAGS, FIELD, FIELDS, RUNTIME, SEED, SEED_TABLES, SHIM_DIR, STRICT, avx_runs, data_sources, run, sample_box
 from uqh_empc.runtime import Status
 from uqh_empc.runtime import tableformat as fmt
 
@@ -369,17 +369,22 @@ def test_builds_and_runs_as_cpp(exports, tmp_path):
     assert ", 0 failures," in run([str(exe)]).stdout
 
 
-def test_readme_example_compiles(cc, exports, tmp_path):
-    """The 20-line embedding example of runtime/README.md compiles and links with the tables."""
+def test_readme_example_compiles(cc, tmp_path):
+    """The 20-line embedding example of runtime/README.md (the controller tick) compiles, links with
+    the whole seed set's export and flies a tick at hover."""
+    from uqh_empc.export_c import export_c
+    from uqh_empc.runtime import load_tables
+
     code = re.findall(r"```c\n(.*?)```", (RUNTIME / "README.md").read_text(), re.S)[0]
     assert len(code.strip().splitlines()) <= 30
     src = tmp_path / "readme.c"
-    src.write_text(code + "\nint main(void) { uqh_empc_real x[6] = {0}, t[12] = {0}, d[3];\n"
-                   "    t[6] = 1e9; /* clipped to the box */\n"
-                   "    return attitude_first_move(x, t, d) == UQH_EMPC_STATUS_CLIPPED && altitude_mode_of(0, 0) == 1 ? 0 : 1; }\n")  # fmt: skip
+    src.write_text(code + "\nint main(void) { uqh_empc_measurement m = {0}; uqh_empc_real u[4];\n"
+                   "    m.sonar = 1.0; m.has_sonar = 1;\n"
+                   "    if (start() != UQH_EMPC_STATUS_OK) return 2;\n"
+                   "    return tick(&m, u) == UQH_EMPC_STATUS_OK && u[0] > 0.0 && u[0] - u[0] == 0.0 ? 0 : 1; }\n")  # fmt: skip
+    export = tmp_path / "export"
+    export_c(load_tables(SEED_TABLES, "active-set"), export, "double")
     exe = tmp_path / "readme"
-    export = exports["double"]
-    run([cc, *STRICT, f"-I{RUNTIME}", f"-I{export}", str(src), str(SOURCE), *data_sources(export), "-o", str(exe)])
-    proc = subprocess.run([str(exe)])
-    # the box of every mode holds theta = 0 (the hover point); a set without attitude-1 returns BAD_TABLE
-    assert proc.returncode == 0 or not (export / "uqh_empc_attitude_1.c").exists()
+    run([cc, *STRICT, f"-I{RUNTIME}", f"-I{export}", str(src), str(SOURCE), str(RUNTIME / "uqh_empc_tick.c"),
+         *map(str, sorted(export.glob("uqh_empc_*.c"))), "-o", str(exe), "-lm"])  # fmt: skip
+    assert subprocess.run([str(exe)]).returncode == 0
