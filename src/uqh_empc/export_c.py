@@ -751,16 +751,29 @@ def _golden(table_set: TableSet, rng: np.random.Generator) -> str:
 # -- writing ---------------------------------------------------------------------------
 
 
-def _write(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+def _write_all(out: Path, files: dict[str, str]) -> list[Path]:
+    """Write every file of ``files`` into ``out``, all or none: each goes to a temporary file beside
+    its target first, and only when every one is written (and no target is something other than a
+    regular file) are they renamed into place, so a failure leaves the previous export as it was."""
+    targets = {name: out / name for name in files}
+    for path in targets.values():
+        if path.exists() and not path.is_file():
+            raise IsADirectoryError(f"{path} exists and is not a regular file")
+    temporary: dict[str, str] = {}
     try:
-        with os.fdopen(fd, "w", encoding="ascii", newline="\n") as fh:
-            fh.write(text)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
+        for name, text in files.items():
+            fd, tmp = tempfile.mkstemp(dir=out, prefix=f".{name}.", suffix=".tmp")
+            temporary[name] = tmp
+            with os.fdopen(fd, "w", encoding="ascii", newline="\n") as fh:
+                fh.write(text)
+            os.chmod(tmp, 0o644)
+        for name, tmp in temporary.items():
+            os.replace(tmp, targets[name])
     except BaseException:
-        Path(tmp).unlink(missing_ok=True)
+        for tmp in temporary.values():
+            Path(tmp).unlink(missing_ok=True)
         raise
+    return list(targets.values())
 
 
 def export_c(table_set: TableSet, out: str | Path, precision: str = "double", seed: int = GOLDEN_SEED,
@@ -792,7 +805,8 @@ def export_c(table_set: TableSet, out: str | Path, precision: str = "double", se
     ValueError
         For a bad ``precision`` or ``layout``; :class:`ExportError` for a table beyond the C limits.
     OSError
-        If ``out`` cannot be created or written.
+        If ``out`` cannot be created or written: then no file of ``out`` has changed (every file
+        is written to a temporary name first and renamed into place only when all are written).
     """
     if precision not in PRECISIONS:
         raise ValueError(f"precision must be 'double' or 'float'; got {precision!r}")
@@ -813,10 +827,7 @@ def export_c(table_set: TableSet, out: str | Path, precision: str = "double", se
     if _tick_applies(table_set):
         files["uqh_empc_tick_data.h"], files["uqh_empc_tick_data.c"] = _tick_files(table_set, precision, layout)
     out.mkdir(parents=True, exist_ok=True)
-    written = []
-    for name, text in files.items():
-        _write(out / name, text)
-        written.append(out / name)
+    written = _write_all(out, files)
     for stale in out.iterdir():
         if _OWN_FILE.match(stale.name) and stale.name not in files:
             stale.unlink()

@@ -98,6 +98,26 @@ def test_float_export_rounds_once(table_set, tmp_path):
     assert "#if !UQH_EMPC_STORAGE_IS_FLOAT" in (tmp_path / "f" / f"{c.symbol}.h").read_text()
 
 
+def test_a_failed_export_leaves_the_previous_one_untouched(table_set, tmp_path, capsys):
+    """Issue 26: a file that cannot be written (a directory stands at uqh_empc_tables.h) makes the
+    export fail before any file changes: the previous (double) export stays whole, no temporary
+    files are left, and the CLI says why in one line."""
+    out = tmp_path / "c"
+    export_c(table_set, out, "double")
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    (out / "uqh_empc_tables.h").unlink()
+    (out / "uqh_empc_tables.h").mkdir()
+    before.pop("uqh_empc_tables.h")
+    with pytest.raises(OSError):
+        export_c(table_set, out, "float")
+    after = {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()}
+    assert after == before  # every file as the double export wrote it, nothing new
+    assert main(["export-c", "--tables", str(table_set.path), "--out", str(out), "--precision", "float"]) == 2
+    err = capsys.readouterr().err
+    assert "cannot write" in err and "uqh_empc_tables.h" in err and "Traceback" not in err
+    assert {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()} == before
+
+
 def test_stale_controller_files_are_removed(table_set, tmp_path):
     out = tmp_path / "c"
     out.mkdir()

@@ -80,6 +80,32 @@ def test_theta_of_the_wrong_length_is_a_clear_error(synthetic_set):
         ts.first_move("attitude", 5, np.zeros(12))
 
 
+@pytest.mark.parametrize("native", [True, False])
+def test_complex_string_boolean_and_object_input_is_refused(synthetic_set, native, monkeypatch):
+    """Issue 26: non-real theta is a TypeError naming theta on every path (never a silently
+    truncated imaginary part or a parsed string), with the native runtime and without it."""
+    from uqh_empc.runtime import native as native_module
+
+    if not native:
+        monkeypatch.setenv(native_module.ENV_SWITCH, "0")
+        native_module._reset()
+    try:
+        ts = load_tables(synthetic_set[0])
+        zero = np.zeros(12)
+        bad = [zero + 0j, zero + 1j, zero.astype(str), ["0.0"] * 12, np.array([0.0] * 11 + [None], dtype=object),
+               np.zeros(12, dtype=bool), np.zeros((3, 12), dtype=complex)]  # fmt: skip
+        for theta in bad:
+            for call in (lambda: ts.first_move("attitude", 1, theta), lambda: ts.evaluate("attitude", 1, theta),
+                         lambda: ts.controller("attitude", 1).evaluate(theta)):  # fmt: skip
+                with pytest.raises(TypeError, match="theta must be an array of real numbers"):
+                    call()
+        # integers, float32 and lists of floats are real numbers
+        for theta in (np.zeros(12, dtype=np.int64), np.zeros(12, dtype=np.float32), [0.0] * 12):
+            assert np.array_equal(ts.first_move("attitude", 1, theta), ts.first_move("attitude", 1, zero))
+    finally:
+        native_module._reset()
+
+
 def test_mode_model_and_config_come_back(synthetic_set):
     path, arrays = synthetic_set
     ts = load_tables(path)

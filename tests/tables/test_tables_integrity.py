@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -67,6 +68,24 @@ def test_truncated_and_missing_data_file(synthetic_set):
         load_tables(path)
     (path / "altitude-1.npz").unlink()
     with pytest.raises(TableError, match="altitude-1.npz: missing"):
+        load_tables(path)
+
+
+@pytest.mark.parametrize("key", ["regions", "tree_nodes", "depth_max", "list_length_max", "hyperplanes",
+                                 "list_leaves", "tree_leaves", "tree_hyperplanes", "active_sets", "active_rows_max"])
+def test_a_rechecksummed_count_that_the_data_contradicts_is_refused(tmp_path, key):
+    """Issue 26: a count edited in the manifest (re-checksummed, data unchanged) is checked on load
+    (a copy of the committed seed set, whose manifest records every count)."""
+    path = tmp_path / "seed"
+    shutil.copytree(Path(__file__).resolve().parents[2] / "tables" / "seed", path)
+    load_tables(path)  # the copy as committed loads
+
+    def edit(m):
+        m["controllers"][0]["counts"][key] += 3
+        m["checksum"] = manifest_checksum(m)
+
+    _rewrite_manifest(path, edit)
+    with pytest.raises(TableError, match=rf"counts\.{key} = .* is not the data's"):
         load_tables(path)
 
 

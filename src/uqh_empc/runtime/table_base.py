@@ -33,14 +33,23 @@ class TableError(ValueError):
     """A table set or file that cannot be used; the message names the file and the check."""
 
 
+_REAL_KINDS = frozenset("fiu")
+"""numpy dtype kinds taken as real numbers (float, signed and unsigned integers): complex values
+would lose their imaginary part, strings and objects are not numbers, booleans not parameters."""
+
+
 def real_array(theta: Any) -> np.ndarray:
-    """``theta`` as a float64 array; a :class:`TypeError` naming ``theta`` if it holds no real numbers."""
+    """``theta`` as a float64 array; a :class:`TypeError` naming ``theta`` if it holds no real numbers
+    (complex, string, boolean or object entries included)."""
     if type(theta) is np.ndarray and theta.dtype is _F8:
         return theta  # the common case, without asarray's argument handling
     try:
-        return np.asarray(theta, dtype=np.float64)
+        array = np.asarray(theta)
     except (TypeError, ValueError) as exc:
         raise TypeError(f"theta must be an array of real numbers; got {type(theta).__name__} ({exc})") from None
+    if array.dtype.kind not in _REAL_KINDS:
+        raise TypeError(f"theta must be an array of real numbers; got {type(theta).__name__} of dtype {array.dtype}")
+    return array.astype(np.float64, copy=False)
 
 
 @dataclass(frozen=True)

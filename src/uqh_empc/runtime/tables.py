@@ -293,7 +293,7 @@ class ControllerTable(TableBase):
         """Sequential search (the reference): first region holding each parameter (mapped into the
         stored domain), -1 if none."""
         a = self.arrays
-        t = self.domain.into(self.unit(np.atleast_2d(np.asarray(theta, dtype=np.float64))))[0]
+        t = self.domain.into(self.unit(np.atleast_2d(_real_array(theta))))[0]
         refs = a["region_rows"]
         rows = a["hyperplanes"][np.abs(refs) - 1] * np.where(refs > 0, 1.0, -1.0)[:, None]
         viol = t @ rows[:, :-1].T - rows[:, -1]  # (P, Q)
@@ -649,6 +649,16 @@ def _check_counts(file: Path, entry: dict[str, Any], arrays: dict[str, np.ndarra
         "list_length_max": int(np.diff(arrays["list_offsets"]).max(initial=0)),
         "laws": [int(x) for x in np.diff(arrays["law_offsets"])],
     }
+    recorded = {  # checked where the manifest records them (every build does)
+        "hyperplanes": arrays["hyperplanes"].shape[0],
+        "list_leaves": arrays["list_offsets"].shape[0] - 1,
+        "tree_leaves": int(np.count_nonzero(arrays["node_hp"] < 0)),
+        "tree_hyperplanes": arrays["tree_hp"].shape[0],
+    }
+    if "set_offsets" in arrays:  # the active-set representation's
+        recorded["active_sets"] = arrays["set_offsets"].shape[0] - 1
+        recorded["active_rows_max"] = int(np.diff(arrays["set_offsets"]).max(initial=0))
+    derived.update({key: value for key, value in recorded.items() if key in counts})
     for key, value in derived.items():
         if counts.get(key) != value:
             raise TableError(f"{file}: the manifest's counts.{key} = {counts.get(key)!r} is not the data's {value!r}")
