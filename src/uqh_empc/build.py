@@ -396,10 +396,15 @@ def pinned_executor(executor: Executor | None) -> Iterator[Executor | None]:
     if executor is not None or runs_pinned_blas():
         yield executor
         return
-    from uqh_empc.workers import worker_pool
+    from uqh_empc.workers import stop_pool, worker_pool
 
-    with worker_pool(1) as pool:
+    pool = worker_pool(1)
+    try:
         yield pool
+    except BaseException:  # an interrupt or a failure: the worker's build is not waited for
+        stop_pool(pool)
+        raise
+    pool.shutdown(wait=True)
 
 
 def _model_arrays(spec, qp) -> dict[str, np.ndarray]:

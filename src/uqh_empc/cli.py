@@ -11,7 +11,8 @@ import sys
 from collections.abc import Sequence
 from importlib import import_module
 
-from uqh_empc.commands._common import EXIT_FAILED, EXIT_OK, EXIT_USAGE, Parser, UserError
+from uqh_empc.commands._common import (EXIT_FAILED, EXIT_OK, EXIT_USAGE, Parser, Terminated, UserError,
+                                      interrupt_exit, terminate_as_interrupt)
 
 __all__ = ["COMMANDS", "EXIT_FAILED", "EXIT_OK", "EXIT_USAGE", "build_parser", "main"]
 
@@ -58,7 +59,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         module = _module(args.command)
         if module is None:
             raise UserError(f"'{args.command}' is not implemented yet")
-        return module.run(args)
+        with terminate_as_interrupt():
+            return module.run(args)
     except UserError as exc:
         print(f"uqh-empc {args.command}: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
@@ -69,9 +71,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         where = f" ({exc.filename})" if exc.filename else ""
         print(f"uqh-empc {args.command}: error: {exc.strerror or exc}{where}", file=sys.stderr)
         return EXIT_FAILED
-    except KeyboardInterrupt:
-        print(f"uqh-empc {args.command}: interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as exc:
+        print(f"uqh-empc {args.command}: {'terminated' if isinstance(exc, Terminated) else 'interrupted'}", file=sys.stderr)
+        return interrupt_exit(exc)
 
 
 def _silence_stdout() -> None:

@@ -1,9 +1,15 @@
-"""Process pools whose workers do not outlive the process that started them.
+"""Process pools whose workers do not outlive the process that started them, and stop at once.
 
 A :class:`concurrent.futures.ProcessPoolExecutor` worker waits on its task pipe; when the
 parent is killed (``SIGTERM``, ``SIGKILL``) the write end of that pipe stays open in the
 sibling workers, so they would wait forever. Each worker of :func:`worker_pool` runs a
 daemon thread that ends it once its parent process is gone.
+
+A terminal's Ctrl-C sends ``SIGINT`` to the whole foreground process group, workers included. A
+worker's ``KeyboardInterrupt`` raised inside the pool's own queue calls (not inside the task)
+leaves the executor's bookkeeping half done, and the parent's ``shutdown(wait=True)`` then waits
+on it forever (decision F-1). So the workers ignore ``SIGINT``: only the parent handles it, by
+:func:`stop_pool` (queued tasks cancelled, running workers terminated and reaped).
 
 The pool's workers build tables, so they run the pinned BLAS kernels of
 :mod:`uqh_empc.environment`: where this process does not (its OpenBLAS chose other kernels when it
@@ -14,6 +20,7 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import signal
 import threading
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -30,7 +37,34 @@ def _watch(parent: int) -> None:
 
 
 def _start_watch(parent: int) -> None:
+    """The workers' initializer: ``SIGINT`` ignored (the parent stops the pool), ``SIGTERM`` its default
+    (a forked worker would inherit the command's handler that turns it into an interrupt), the
+    parent watched."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
     threading.Thread(target=_watch, args=(parent,), name="uqh-empc-parent-watch", daemon=True).start()
+
+
+STOP_JOIN_S = 2.0
+"""Seconds :func:`stop_pool` waits for each terminated worker to exit before killing it."""
+
+
+def stop_pool(pool: ProcessPoolExecutor) -> None:
+    """Stop ``pool`` now: cancel its queued tasks, terminate its running workers and reap them.
+
+    For an interrupted build, whose workers hold nothing that must be kept (the parent writes the
+    table set). Returns within about :data:`STOP_JOIN_S` per worker.
+    """
+    processes = list((getattr(pool, "_processes", None) or {}).values())  # CPython's pool (3.14: terminate_workers)
+    pool.shutdown(wait=False, cancel_futures=True)
+    for process in processes:
+        if process.is_alive():
+            process.terminate()
+    for process in processes:
+        process.join(STOP_JOIN_S)
+        if process.is_alive():
+            process.kill()
+            process.join(STOP_JOIN_S)
 
 
 def worker_pool(jobs: int) -> ProcessPoolExecutor:

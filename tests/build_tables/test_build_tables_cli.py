@@ -212,6 +212,85 @@ def test_a_killed_build_leaves_the_previous_set_intact(small_set, tmp_path):
             load_tables(target.parent / name)
 
 
+STOP_WITHIN_S = 5.0
+"""Issue 26: an interrupted build exits within this many seconds of the signal."""
+
+
+def _assert_stopped(proc, target: Path, before: dict, signalled: float, expected: int) -> str:
+    """The process exited within STOP_WITHIN_S with ``expected`` (or 0 after a commit), the set is
+    the old one whole (or the new one whole), no worker outlives it, no leftover loads."""
+    proc.wait(timeout=60)
+    elapsed = time.monotonic() - signalled
+    err = proc.stderr.read().decode(errors="replace") if proc.stderr else ""
+    assert elapsed <= STOP_WITHIN_S, f"exited {elapsed:.1f} s after the signal"
+    assert proc.returncode in (expected, 0), (proc.returncode, err)
+    if proc.returncode == expected:
+        last = err.strip().splitlines()[-1]
+        assert ("interrupted" if expected == 130 else "terminated") in last and "kept as it was" in last, err
+        assert "Traceback" not in err and files_of(target) == before  # the old set, whole
+    else:  # committed before the signal: a success, never "interrupted"
+        assert "interrupted" not in err and "terminated" not in err
+    load_tables(target)
+    deadline = time.monotonic() + 3.0
+    while _processes_mentioning(str(target)) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not _processes_mentioning(str(target)), "a build worker outlived the build"
+    for leftover in (p for p in target.parent.iterdir() if p != target):  # a temporary sibling never loads
+        with pytest.raises(Exception):
+            load_tables(leftover)
+    return err
+
+
+@pytest.mark.parametrize("when", ["starting", "first controller done", "long controller running"])
+def test_an_interrupt_stops_the_build_within_five_seconds(small_set, tmp_path, when):
+    """Ctrl-C (SIGINT to the whole process group, as a terminal sends it) at several points of a
+    build with 2 workers: out within 5 s, exit 130, the old set whole, no worker left (decision F-1)."""
+    out, _ = small_set
+    target = _copy_set(out, tmp_path / "kept")
+    before = files_of(target)
+    proc = subprocess.Popen([*CLI, "build-tables", "--config", str(LONG), "--out", str(target), "--force", "--jobs", "2",
+                             *FAST], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)  # fmt: skip
+    if when == "starting":
+        time.sleep(0.5)  # importing or planning: any moment before the workers report
+        seen = []
+    else:
+        seen = _wait_for_lines(proc, ("altitude-1: ",) if when == "first controller done" else ("altitude-1: ", "altitude-2: "), 300.0)
+    assert proc.poll() is None, f"the build ended before it could be interrupted: {''.join(seen)}"
+    signalled = time.monotonic()
+    os.killpg(proc.pid, signal.SIGINT)
+    _assert_stopped(proc, target, before, signalled, 130)
+
+
+def test_sigterm_stops_the_build_within_five_seconds(small_set, tmp_path):
+    out, _ = small_set
+    target = _copy_set(out, tmp_path / "kept")
+    before = files_of(target)
+    proc = subprocess.Popen([*CLI, "build-tables", "--config", str(LONG), "--out", str(target), "--force", "--jobs", "2",
+                             *FAST], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)  # fmt: skip
+    seen = _wait_for_lines(proc, ("altitude-1: ", "altitude-2: "), 300.0)
+    assert proc.poll() is None, f"the build ended before it could be terminated: {''.join(seen)}"
+    signalled = time.monotonic()
+    proc.send_signal(signal.SIGTERM)  # to the main process only, as `kill PID` does
+    _assert_stopped(proc, target, before, signalled, 143)
+
+
+@pytest.mark.slow
+def test_ctrl_c_during_the_seed_build_returns_at_once(tmp_path):
+    """The reproduction of issue 26's hang: Ctrl-C 8 s into the seed build with 2 workers (it used to
+    print 'interrupted' after 44-62 s, and hang for good in 1 run of 9)."""
+    target = tmp_path / "new"
+    for _ in range(3):
+        proc = subprocess.Popen([*CLI, "build-tables", "--out", str(target), "--jobs", "2"], stdout=subprocess.DEVNULL,
+                                stderr=subprocess.PIPE, start_new_session=True)  # fmt: skip
+        time.sleep(8.0)
+        assert proc.poll() is None
+        signalled = time.monotonic()
+        os.killpg(proc.pid, signal.SIGINT)
+        proc.wait(timeout=60)
+        assert time.monotonic() - signalled <= STOP_WITHIN_S and proc.returncode == 130
+        assert not target.exists() and not _processes_mentioning(str(target))
+
+
 @pytest.mark.parametrize(
     ("content", "needles"),
     [

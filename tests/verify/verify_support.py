@@ -38,14 +38,18 @@ def rewrite_set(source: Path, target: Path, changed: dict[str, dict[str, np.ndar
     """A copy of the table set ``source`` with the arrays of some controllers replaced.
 
     Written by the project's writer (:func:`uqh_empc.tables.write_table_set`), which records
-    the new files' sizes and sha256 and the manifest checksum, so the copy loads.
+    the new files' sizes and sha256 and the manifest checksum, with the counts the new arrays
+    determine, so the copy loads.
     """
+    from uqh_empc.runtime.tables import data_counts
     from uqh_empc.tables import npz_bytes, write_table_set
 
     manifest = json.loads((source / fmt.MANIFEST).read_text(encoding="utf-8"))
     files = []
     for entry in manifest["controllers"]:
         name = entry["file"]
+        if name in changed:  # the counts the new arrays determine (the loader checks them)
+            entry["counts"].update({k: v for k, v in data_counts(changed[name]).items() if k in entry["counts"]})
         blob = npz_bytes(changed[name]) if name in changed else (source / name).read_bytes()
         files.append((name, blob))
     return write_table_set(target, manifest, files, None)

@@ -12,6 +12,10 @@ from pathlib import Path
 EXIT_OK = 0
 EXIT_FAILED = 1
 EXIT_USAGE = 2
+EXIT_INTERRUPTED = 130
+"""128 + SIGINT: stopped by Ctrl-C."""
+EXIT_TERMINATED = 143
+"""128 + SIGTERM: stopped by a termination request."""
 
 DEFAULT_TABLES = "tables/seed"
 """Default table-set directory (ARCHITECTURE.md section 4)."""
@@ -19,6 +23,52 @@ DEFAULT_TABLES = "tables/seed"
 
 class UserError(Exception):
     """An error caused by the user's input: reported as one line, exit status 2."""
+
+
+class Terminated(KeyboardInterrupt):
+    """``SIGTERM`` raised as an interrupt (:func:`terminate_as_interrupt`): the same clean stop as Ctrl-C."""
+
+
+def interrupt_exit(exc: KeyboardInterrupt) -> int:
+    """The exit status of an interrupt: 143 for ``SIGTERM``, else 130."""
+    return EXIT_TERMINATED if isinstance(exc, Terminated) else EXIT_INTERRUPTED
+
+
+def _raise_terminated(signum, frame) -> None:
+    raise Terminated()
+
+
+@contextlib.contextmanager
+def terminate_as_interrupt() -> Iterator[None]:
+    """``SIGTERM`` raises :class:`Terminated` in the main thread while inside (then the old handler)."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGTERM, _raise_terminated)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+@contextlib.contextmanager
+def uninterruptible() -> Iterator[None]:
+    """``SIGINT`` and ``SIGTERM`` ignored while inside (the work is committed: report it whole)."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    saved = {sig: signal.signal(sig, signal.SIG_IGN) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for sig, handler in saved.items():
+            signal.signal(sig, handler)
 
 
 def integer_arg(flag: str, text: str, minimum: int) -> int:

@@ -6,11 +6,12 @@ import argparse
 import os
 import sys
 import time
-from concurrent.futures import Executor
+from concurrent.futures import Executor, ProcessPoolExecutor
 from pathlib import Path
 
-from uqh_empc.commands._common import check_writable_parent, integer_arg, DEFAULT_TABLES, EXIT_FAILED, EXIT_OK, UserError, quiet_stdout
-from uqh_empc.workers import worker_pool
+from uqh_empc.commands._common import (DEFAULT_TABLES, EXIT_FAILED, EXIT_OK, Terminated, UserError, check_writable_parent,
+                                       integer_arg, interrupt_exit, quiet_stdout, uninterruptible)
+from uqh_empc.workers import stop_pool, worker_pool
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -150,6 +151,12 @@ def run(args: argparse.Namespace) -> int:
                 config, out, settings, executor=executor,
                 on_progress=progress.update if executor is None else None, on_done=progress.done,
             )  # fmt: skip
+    except KeyboardInterrupt as exc:  # Ctrl-C or SIGTERM before the set was committed
+        progress.close()
+        closer = _stop(closer)
+        kept = f"{out} kept as it was" if out.exists() else f"{out} not created"
+        print(f"uqh-empc build-tables: {_stopped(exc)}: no table set written; {kept}", file=sys.stderr)
+        return interrupt_exit(exc)
     except BuildError as exc:
         progress.close()
         print(f"uqh-empc build-tables: build failed: {exc}", file=sys.stderr)
@@ -165,12 +172,28 @@ def run(args: argparse.Namespace) -> int:
     finally:
         if closer is not None:
             closer.shutdown() if hasattr(closer, "shutdown") else closer.close()
-    progress.close()
-    total = time.perf_counter() - progress.t0
-    _say_unpinned(builds)
-    print_summary(load_tables(path), sys.stdout)
-    print(f"wrote {path} in {total:.1f} s", file=sys.stderr)
+    with uninterruptible():  # the set is committed: report it (a late Ctrl-C does not make it "interrupted")
+        progress.close()
+        total = time.perf_counter() - progress.t0
+        _say_unpinned(builds)
+        print_summary(load_tables(path), sys.stdout)
+        print(f"wrote {path} in {total:.1f} s", file=sys.stderr)
     return EXIT_OK
+
+
+def _stopped(exc: KeyboardInterrupt) -> str:
+    return "terminated" if isinstance(exc, Terminated) else "interrupted"
+
+
+def _stop(closer):
+    """Stop an executor at once after an interrupt (a local pool: its workers terminated); None."""
+    if closer is None:
+        return None
+    if isinstance(closer, ProcessPoolExecutor):
+        stop_pool(closer)
+    else:  # a Dask client: leave its cluster running, close our connection
+        closer.close()
+    return None
 
 
 def _say_unpinned(builds) -> None:
@@ -199,6 +222,12 @@ def _complete(config, out: Path, jobs: int, executor_kind: str) -> int:
         try:
             with quiet_stdout():
                 complete_table_set(config, out, executor=executor, on_done=progress.done)
+        except KeyboardInterrupt as exc:
+            progress.close()
+            closer = _stop(closer)
+            print(f"uqh-empc build-tables: {_stopped(exc)}: the files written before it are kept (each whole)",
+                  file=sys.stderr)  # fmt: skip
+            return interrupt_exit(exc)
         except BuildError as exc:
             progress.close()
             print(f"uqh-empc build-tables: {exc}", file=sys.stderr)

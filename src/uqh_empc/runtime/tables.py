@@ -639,28 +639,36 @@ def load_tables(path: str | Path, representation: str = "laws") -> TableSet:
         raise TableError(f"{path / fmt.MANIFEST}: invalid configuration ({exc})") from None
 
 
-def _check_counts(file: Path, entry: dict[str, Any], arrays: dict[str, np.ndarray]) -> None:
-    """The manifest's counts that the arrays determine must be the arrays' (an edited manifest is refused)."""
-    counts = entry["counts"]
-    derived = {
+DERIVED_COUNTS = ("regions", "tree_nodes", "depth_max", "list_length_max", "laws")
+"""The manifest counts every stored controller records and its arrays determine."""
+
+
+def data_counts(arrays: dict[str, np.ndarray]) -> dict[str, Any]:
+    """The counts a stored controller's arrays determine (:data:`DERIVED_COUNTS`, and the tree's,
+    the hyperplanes' and the active sets' sizes): what the manifest must record."""
+    counts = {
         "regions": arrays["region_offsets"].shape[0] - 1,
         "tree_nodes": arrays["node_hp"].shape[0],
         "depth_max": int(arrays["tree_depth"][0]),
         "list_length_max": int(np.diff(arrays["list_offsets"]).max(initial=0)),
         "laws": [int(x) for x in np.diff(arrays["law_offsets"])],
-    }
-    recorded = {  # checked where the manifest records them (every build does)
         "hyperplanes": arrays["hyperplanes"].shape[0],
         "list_leaves": arrays["list_offsets"].shape[0] - 1,
         "tree_leaves": int(np.count_nonzero(arrays["node_hp"] < 0)),
         "tree_hyperplanes": arrays["tree_hp"].shape[0],
     }
     if "set_offsets" in arrays:  # the active-set representation's
-        recorded["active_sets"] = arrays["set_offsets"].shape[0] - 1
-        recorded["active_rows_max"] = int(np.diff(arrays["set_offsets"]).max(initial=0))
-    derived.update({key: value for key, value in recorded.items() if key in counts})
-    for key, value in derived.items():
-        if counts.get(key) != value:
+        counts["active_sets"] = arrays["set_offsets"].shape[0] - 1
+        counts["active_rows_max"] = int(np.diff(arrays["set_offsets"]).max(initial=0))
+    return counts
+
+
+def _check_counts(file: Path, entry: dict[str, Any], arrays: dict[str, np.ndarray]) -> None:
+    """The manifest's counts that the arrays determine must be the arrays' (an edited manifest is refused):
+    :data:`DERIVED_COUNTS` always, the others where the manifest records them (every build does)."""
+    counts = entry["counts"]
+    for key, value in data_counts(arrays).items():
+        if (key in DERIVED_COUNTS or key in counts) and counts.get(key) != value:
             raise TableError(f"{file}: the manifest's counts.{key} = {counts.get(key)!r} is not the data's {value!r}")
 
 
