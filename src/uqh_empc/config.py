@@ -25,6 +25,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from uqh_empc import limits
 from uqh_empc.loops import ALTITUDE, ATTITUDE, Loop
 from uqh_empc.params import QuadrotorParams
 from uqh_empc.switching import PAPER_EDGES, PAPER_POINTS, RateGrid, RateGridError
@@ -159,11 +160,13 @@ def _nonnegative(key: str, value: Any) -> float:
     return value
 
 
-def _integer(key: str, value: Any, minimum: int) -> int:
+def _integer(key: str, value: Any, minimum: int, maximum: int | None = None) -> int:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
         raise ConfigError(key, f"must be an integer; got {_type_name(value)} {value!r}")
     if value < minimum:
         raise ConfigError(key, f"must be >= {minimum}; got {value}")
+    if maximum is not None and value > maximum:
+        raise ConfigError(key, f"must be <= {maximum} (uqh_empc.limits); got {value}")
     return int(value)
 
 
@@ -250,8 +253,8 @@ class _LoopConfig:
 
     def __post_init__(self) -> None:
         loop = self.LOOP
-        p = _integer("p", self.p, 1)
-        m = _integer("m", self.m, 1)
+        p = _integer("p", self.p, 1, limits.MAX_PREDICTION_HORIZON)
+        m = _integer("m", self.m, 1, limits.MAX_CONTROL_HORIZON)
         if m > p:
             raise ConfigError("m", f"control horizon m = {m} must not exceed the prediction horizon p = {p} (p < m)")
         set_ = lambda name, value: object.__setattr__(self, name, value)  # noqa: E731

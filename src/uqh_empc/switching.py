@@ -29,6 +29,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from uqh_empc import limits
+
 __all__ = [
     "PAPER_EDGES",
     "PAPER_POINTS",
@@ -112,6 +114,9 @@ class RateGrid:
             raise RateGridError("points", "must list at least one cell (the grid is empty)")
         if any(b <= a for a, b in zip(edges, edges[1:])):
             raise RateGridError("edges", f"must be strictly increasing; got {list(edges)}")
+        if len(edges) + 1 > limits.MAX_RATE_CELLS:
+            raise RateGridError("edges", f"gives {len(edges) + 1} rate cells per axis; at most {limits.MAX_RATE_CELLS} "
+                                "(uqh_empc.limits: the C runtime's UQH_EMPC_MAX_RATE_CELLS)")  # fmt: skip
         if len(points) != len(edges) + 1:
             raise RateGridError(
                 "points", f"must have len(edges) + 1 = {len(edges) + 1} entries (one per cell); got {len(points)}"

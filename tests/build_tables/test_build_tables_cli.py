@@ -308,6 +308,11 @@ def test_bad_config_is_one_line_exit_2(tmp_path, content, needles):
 def test_bad_flags_are_one_line_exit_2(tmp_path):
     one_line_error(run("build-tables", "--config", str(tmp_path / "missing.toml"), "--out", str(tmp_path / "x")), "missing.toml")
     one_line_error(run("build-tables", "--jobs", "0", "--out", str(tmp_path / "x")), "--jobs")
+    one_line_error(run("build-tables", "--jobs", "100000", "--out", str(tmp_path / "x")), "--jobs", "at most 1024")
+    one_line_error(run("build-tables", "--check-samples", "10" * 10, "--out", str(tmp_path / "x")), "--check-samples", "at most")
+    big = tmp_path / "big.toml"
+    big.write_text("[attitude]\np = 100000000000000000000\n")  # was accepted, then grew past 10 GB
+    one_line_error(run("build-tables", "--config", str(big), "--out", str(tmp_path / "x")), "attitude.p", "<= 100")
     one_line_error(run("build-tables", "--executor", "spark://h:1", "--out", str(tmp_path / "x")), "--executor")
 
 

@@ -236,3 +236,31 @@ def test_config_and_errors_pickle(seed):
     error = ConfigError("attitude.Q", "weights must be non-negative", "my.toml")
     again = pickle.loads(pickle.dumps(error))
     assert (again.key, again.problem, again.source, str(again)) == (error.key, error.problem, error.source, str(error))
+
+
+@pytest.mark.parametrize(
+    ("data", "key", "bound"),
+    [
+        ({"attitude": {"p": 100000000000000000000}}, "attitude.p", "100"),
+        ({"altitude": {"p": 101}}, "altitude.p", "100"),
+        ({"attitude": {"p": 20, "m": 11}}, "attitude.m", "10"),
+        ({"attitude": {"grid": {"edges": [-1.0, -0.5, -0.2, -0.1, 0.0, 0.1, 0.2, 0.5, 1.0], "points": [0.0] * 10}}},
+         "attitude.grid.edges", "8"),
+    ],
+)
+def test_sizes_beyond_their_bounds_are_refused_at_load(data, key, bound):
+    """Issue 26: every size of a configuration has an upper bound (uqh_empc.limits), checked when read,
+    with the key, the value and the bound in the message (p = 1e20 used to be accepted)."""
+    with pytest.raises(ConfigError) as info:
+        config_from_dict(data)
+    assert key in str(info.value) and bound in str(info.value)
+
+
+def test_the_rate_cell_bound_is_the_c_runtimes():
+    import re
+    from pathlib import Path
+
+    from uqh_empc import limits
+
+    header = (Path(__file__).resolve().parents[2] / "runtime" / "uqh_empc.h").read_text()
+    assert re.search(rf"#define UQH_EMPC_MAX_RATE_CELLS {limits.MAX_RATE_CELLS}\n", header)

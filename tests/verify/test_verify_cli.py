@@ -133,6 +133,7 @@ def test_a_removed_region_fails_the_facet_coverage(small_set, tmp_path):
         (("--samples", "0"), ("--samples", "'0'")),
         (("--samples", "-5"), ("--samples", "'-5'")),
         (("--samples", "abc"), ("--samples", "'abc'")),
+        (("--samples", "100000000000000000000"), ("--samples", "at most 100000000")),
         (("--oracle", "gurobi"), ("--oracle", "gurobi")),
         (("--seed", "-1"), ("--seed",)),
         (("--referee", "cplex"), ("--referee", "cplex")),
@@ -147,3 +148,18 @@ def test_bad_input_is_one_line_exit_2(small_set, tmp_path, args, needles):
     if "--tables" not in args:
         args += ["--tables", str(small_set)]
     one_line_error(run("verify", *args), *needles)
+
+
+def test_quick_mode_and_progress_with_the_time_left(small_set):
+    """Issue 26: `verify --quick` says what it gives up, and each controller's line tells how far it is."""
+    result = run("verify", "--tables", small_set, "--quick")
+    assert result.returncode == 0, result.stderr
+    lines = result.stderr.splitlines()
+    assert lines[0].startswith("uqh-empc verify: quick: 1000 samples per controller") and "no closed-loop" in lines[0]
+    done = [line for line in lines if ": 1000 samples, " in line]
+    assert len(done) == len(load_tables(small_set).controllers)
+    assert "[1/" in done[0] and "s elapsed, about" in done[0] and "left]" not in done[-1]
+    assert "closed loop: skipped" in result.stdout
+    # an explicit --samples or --oracle wins over --quick's
+    again = run("verify", "--tables", small_set, "--quick", "--samples", 7, "--controller", "altitude-1", "--json")
+    assert again.returncode == 0 and json.loads(again.stdout)["controllers"][0]["samples"] == 7

@@ -71,14 +71,16 @@ def uninterruptible() -> Iterator[None]:
             signal.signal(sig, handler)
 
 
-def integer_arg(flag: str, text: str, minimum: int) -> int:
-    """The integer value of command-line flag ``flag`` (at least ``minimum``), else a :class:`UserError`."""
+def integer_arg(flag: str, text: str, minimum: int, maximum: int | None = None) -> int:
+    """The integer value of command-line flag ``flag`` (in ``minimum..maximum``), else a :class:`UserError`."""
     try:
         value = int(text)
     except (TypeError, ValueError):
         raise UserError(f"{flag} must be an integer >= {minimum}; got {text!r}") from None
     if value < minimum:
         raise UserError(f"{flag} must be an integer >= {minimum}; got {text!r}")
+    if maximum is not None and value > maximum:
+        raise UserError(f"{flag} must be at most {maximum} (uqh_empc.limits); got {text!r}")
     return value
 
 

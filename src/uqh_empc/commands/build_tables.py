@@ -11,6 +11,7 @@ from pathlib import Path
 
 from uqh_empc.commands._common import (DEFAULT_TABLES, EXIT_FAILED, EXIT_OK, Terminated, UserError, check_writable_parent,
                                        integer_arg, interrupt_exit, quiet_stdout, uninterruptible)
+from uqh_empc import limits
 from uqh_empc.workers import stop_pool, worker_pool
 
 
@@ -129,8 +130,8 @@ def run(args: argparse.Namespace) -> int:
     from uqh_empc.tables import OutputDirectoryError, check_output_directory
 
     config = _load_config(args.config)
-    jobs = integer_arg("--jobs", args.jobs, 1) if args.jobs is not None else (os.cpu_count() or 1)
-    check_samples = integer_arg("--check-samples", args.check_samples, 0)
+    jobs = integer_arg("--jobs", args.jobs, 1, limits.MAX_JOBS) if args.jobs is not None else (os.cpu_count() or 1)
+    check_samples = integer_arg("--check-samples", args.check_samples, 0, limits.MAX_SAMPLES)
     out = Path(args.out)
     if args.complete:
         if args.force:

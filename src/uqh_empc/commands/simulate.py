@@ -7,6 +7,7 @@ import json
 import sys
 from pathlib import Path
 
+from uqh_empc import limits
 from uqh_empc.commands._common import DEFAULT_TABLES, EXIT_FAILED, EXIT_OK, UserError, check_output_file, quiet_stdout
 
 ALL_SEEDS = (0, 1, 2, 3, 4)
@@ -31,8 +32,8 @@ def _seed(text: str) -> int:
         seed = int(text)
     except (TypeError, ValueError):
         raise UserError(f"--seed must be a non-negative integer; got {text!r}") from None
-    if seed < 0:
-        raise UserError(f"--seed must be a non-negative integer; got {text!r}")
+    if seed < 0 or seed > limits.MAX_SEED:
+        raise UserError(f"--seed must be a non-negative integer at most {limits.MAX_SEED} (uqh_empc.limits); got {text!r}")
     return seed
 
 

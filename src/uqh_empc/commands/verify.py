@@ -13,6 +13,7 @@ import sys
 import time
 from pathlib import Path
 
+from uqh_empc import limits
 from uqh_empc.commands._common import integer_arg, DEFAULT_TABLES, EXIT_FAILED, EXIT_OK, UserError, quiet_stdout
 
 
@@ -20,10 +21,14 @@ def configure(parser: argparse.ArgumentParser) -> None:
     from uqh_empc.verify import DEFAULT_SAMPLES, ORACLES
 
     parser.add_argument("--tables", default=DEFAULT_TABLES, metavar="DIR", help=f"table set (default {DEFAULT_TABLES})")
-    parser.add_argument("--samples", default=str(DEFAULT_SAMPLES), metavar="N",
-                        help=f"sampled parameters per controller (default {DEFAULT_SAMPLES})")  # fmt: skip
-    parser.add_argument("--oracle", default="osqp", metavar="NAME",
-                        help=f"online solver: {', '.join(ORACLES)} (default osqp, the project's reference OnlineMPC)")  # fmt: skip
+    parser.add_argument("--samples", default=None, metavar="N",
+                        help=f"sampled parameters per controller (default {DEFAULT_SAMPLES}; {QUICK_SAMPLES} with --quick)")  # fmt: skip
+    parser.add_argument("--oracle", default=None, metavar="NAME",
+                        help=f"online solver: {', '.join(ORACLES)} (default osqp, the project's reference OnlineMPC; "
+                             "daqp with --quick)")  # fmt: skip
+    parser.add_argument("--quick", action="store_true",
+                        help=f"about a minute on 2 cores: {QUICK_SAMPLES} samples per controller, the daqp oracle, no "
+                             "closed-loop check (the coverage of every facet stays complete)")  # fmt: skip
     parser.add_argument("--referee", default="auto", metavar="NAME",
                         help="solver consulted where the oracle fails or disagrees: auto (daqp; osqp for the daqp "
                              f"oracle), none, {', '.join(ORACLES)}")  # fmt: skip
@@ -34,6 +39,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--representation", default="laws", choices=("laws", "active-set"),
                         help="the tables' representation the first moves are evaluated with (default laws)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+QUICK_SAMPLES = 1000
+"""``verify --quick``: sampled parameters per controller."""
 
 
 def _load(path_text: str, representation: str = "laws"):
@@ -65,10 +74,13 @@ def _controllers(names: list[str] | None, table_set) -> list[tuple[str, int]] | 
 class _Progress:
     """Bars on a terminal (one per controller, the stage as postfix); one summary line per controller otherwise."""
 
-    def __init__(self, names: list[str], closed_loop: bool) -> None:
+    def __init__(self, names: list[str], closed_loop: bool, weights: dict[str, float] | None = None) -> None:
         self.tty = sys.stderr.isatty()
         self.bars = {}
         self.stage = {}
+        self.t0 = time.perf_counter()
+        self.weights = weights or {name: 1.0 for name in names}  # the estimate of the time left: by weight
+        self.finished: set[str] = set()
         if self.tty:
             from tqdm import tqdm
 
@@ -97,15 +109,39 @@ class _Progress:
             bar.refresh()
             return
         r = report
+        self.finished.add(r.controller)
         cl = "skipped" if r.closed_loop_points is None else f"{r.closed_loop_points} points max err {r.closed_loop_max_error:.2g}"
         print(f"{r.controller}: {r.samples} samples, max err {r.max_error:.2g}, p99 {r.p99_error:.2g}, "
               f"disputed {r.disputed}, holes {r.holes}, overlaps {r.overlaps}, "
               f"facet failures {r.facet_failures}/{r.facets}, max KKT {r.max_kkt:.2g}, closed loop {cl}, "
-              f"{'PASS' if r.passed else 'FAIL'} ({r.seconds['total']:.1f} s)", file=sys.stderr, flush=True)  # fmt: skip
+              f"{'PASS' if r.passed else 'FAIL'} ({r.seconds['total']:.1f} s) {self.eta()}", file=sys.stderr, flush=True)  # fmt: skip
+
+    def eta(self) -> str:
+        """``[k/N, elapsed, about T left]``: the time left in proportion to the controllers' weights."""
+        done = sum(w for n, w in self.weights.items() if n in self.finished)
+        left = sum(w for n, w in self.weights.items() if n not in self.finished)
+        elapsed = time.perf_counter() - self.t0
+        tail = f", about {elapsed * left / done:.0f} s left" if done > 0 and left > 0 else ""
+        return f"[{len(self.finished)}/{len(self.weights)}, {elapsed:.0f} s elapsed{tail}]"
 
     def close(self) -> None:
         for bar in self.bars.values():
             bar.close()
+
+
+def _weights(table_set, names: list[str], samples: int, oracle: str) -> dict[str, float]:
+    """Each controller's share of the work, for the estimate of the time left (rough): its samples
+    (an iterative oracle about ten times DAQP's cost per sample) plus, for a stored table, ten per
+    facet hyperplane (the coverage check; a mapped controller's is its representative's, done once)."""
+    per_sample = 1.0 if oracle == "daqp" else 10.0
+    weights = {}
+    for name in names:
+        loop, mode = name.rsplit("-", 1)
+        entry = table_set.manifest_entry(loop, int(mode))
+        stored = entry.get("representative", int(mode)) == int(mode)
+        facets = entry.get("counts", {}).get("hyperplanes", 0) if stored else 0
+        weights[name] = samples * per_sample + 10.0 * facets
+    return weights
 
 
 def _fmt(value, spec: str = ".2e") -> str:
@@ -146,10 +182,14 @@ def print_report(report, stream) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from uqh_empc.verify import ORACLES, verify_tables
+    from uqh_empc.verify import DEFAULT_SAMPLES, ORACLES, verify_tables
 
-    samples = integer_arg("--samples", args.samples, 1)
-    seed = integer_arg("--seed", args.seed, 0)
+    samples = integer_arg("--samples", args.samples, 1, limits.MAX_SAMPLES) if args.samples is not None else (
+        QUICK_SAMPLES if args.quick else DEFAULT_SAMPLES)  # fmt: skip
+    seed = integer_arg("--seed", args.seed, 0, limits.MAX_SEED)
+    if args.oracle is None:
+        args.oracle = "daqp" if args.quick else "osqp"
+    closed_loop = not (args.no_closed_loop or args.quick)
     if args.oracle not in ORACLES:
         raise UserError(f"--oracle must be one of {', '.join(ORACLES)}; got {args.oracle!r}")
     if args.referee not in ("auto", "none", *ORACLES):
@@ -157,12 +197,16 @@ def run(args: argparse.Namespace) -> int:
     table_set = _load(args.tables, args.representation)
     chosen = _controllers(args.controller, table_set)
     names = [f"{l}-{m}" for l, m in (chosen or table_set.controllers)]
-    progress = _Progress(names, closed_loop=not args.no_closed_loop)
+    if args.quick:
+        print(f"uqh-empc verify: quick: {samples} samples per controller (default {DEFAULT_SAMPLES}), the {args.oracle} "
+              "oracle, no closed-loop check; the coverage of every facet (holes, overlaps) stays complete",
+              file=sys.stderr)  # fmt: skip
+    progress = _Progress(names, closed_loop=closed_loop, weights=_weights(table_set, names, samples, args.oracle))
     t0 = time.perf_counter()
     try:
         with quiet_stdout():
             report = verify_tables(
-                table_set, samples=samples, oracle=args.oracle, seed=seed, closed_loop=not args.no_closed_loop,
+                table_set, samples=samples, oracle=args.oracle, seed=seed, closed_loop=closed_loop,
                 controllers=chosen, progress=progress.update, on_done=progress.done, referee=args.referee,
             )  # fmt: skip
     finally:

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import ctypes
 
+from uqh_empc import limits
+
 __all__ = ["Switching", "TickData", "TickState", "Measurement", "Command", "STRUCTS", "SHIM", "check", "ATT_N", "ATT_NX"]
 
 ATT_NX, ATT_ND, ATT_NU, ATT_NTHETA, ALT_NTHETA = 6, 3, 3, 12, 5
@@ -24,8 +26,8 @@ _U32 = ctypes.c_uint32
 _P = ctypes.c_void_p
 
 
-MAX_RATE_CELLS = 8
-"""``UQH_EMPC_MAX_RATE_CELLS`` of the compiled runtime (the header default)."""
+MAX_RATE_CELLS = limits.MAX_RATE_CELLS
+"""``UQH_EMPC_MAX_RATE_CELLS`` of the compiled runtime (the header default; a test checks it)."""
 
 
 class Switching(ctypes.Structure):

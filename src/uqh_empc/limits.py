@@ -1,0 +1,26 @@
+"""Upper bounds on every size a configuration or a command line sets (issue 26), in one place.
+
+A size beyond its bound is refused when it is read, with a message naming the key or flag, the
+value and the bound, instead of a build or a check that grows without bound. The bounds are far
+above anything the project builds (the seed: p = 5, m = 2, 3 rate cells per axis) and below what
+would exhaust a machine before the first progress line.
+"""
+
+from __future__ import annotations
+
+MAX_PREDICTION_HORIZON = 100
+"""``p``: the condensed QP has ``2 p`` soft rows per bounded state; at 100 the attitude QP has over
+a thousand rows, far beyond an explicit solution's reach."""
+MAX_CONTROL_HORIZON = 10
+"""``m``: ``m n_u + 1`` decisions (31 for the attitude loop at 10); the number of critical regions
+grows combinatorially with them (the seed's m = 2: 7 decisions, 94,794 regions)."""
+MAX_RATE_CELLS = 8
+"""Rate cells per axis of the attitude grid (``len(edges) + 1``): the C runtime's
+``UQH_EMPC_MAX_RATE_CELLS`` (64 attitude modes)."""
+MAX_SAMPLES = 10**8
+"""``verify --samples``, ``build-tables --check-samples``: per controller (10^8 parameters of 12
+doubles are 9.6 GB)."""
+MAX_JOBS = 1024
+"""``--jobs``: worker processes."""
+MAX_SEED = 2**63 - 1
+"""``--seed``: numpy's seeds are unbounded, a file name or a JSON integer is not."""
