@@ -409,3 +409,15 @@ def test_symmetry_off_stores_every_mode_on_its_whole_box(tmp_path):
     for entry in manifest["controllers"]:
         assert entry["representative"] == entry["mode"] and entry["domain"] is None
     one_line_error(run("build-tables", "--config", str(SMALL), "--out", str(out), "--symmetry", "maybe"), "--symmetry")
+
+
+def test_one_controller_is_built_and_reported_but_not_written(tmp_path):
+    """Issue 26: `build-tables --controller NAME` builds only that controller and writes nothing."""
+    out = tmp_path / "none"
+    result = run("build-tables", "--config", str(SMALL), "--out", str(out), "--controller", "altitude-1", *FAST)
+    assert result.returncode == 0, result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert lines[0].startswith("altitude-1: ") and "regions" in lines[0]
+    assert "nothing written" in lines[-1] and not out.exists()
+    one_line_error(run("build-tables", "--config", str(SMALL), "--controller", "attitude-99"), "--controller", "attitude-99")
+    one_line_error(run("build-tables", "--controller", "altitude-1", "--complete"), "--complete")

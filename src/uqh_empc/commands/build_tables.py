@@ -36,6 +36,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
         "off: every mode on its whole box",
     )  # fmt: skip
     parser.add_argument(
+        "--controller", action="append", metavar="NAME",
+        help="build only this controller, e.g. attitude-6 (repeatable), and report it: nothing is written "
+        "(a table set holds every controller; --complete fills a set's missing files)",
+    )  # fmt: skip
+    parser.add_argument(
         "--check-samples", default="10000", metavar="N",
         help="samples of each controller's equivalence check against the online QP (default 10000; 0: none)",
     )  # fmt: skip
@@ -133,6 +138,11 @@ def run(args: argparse.Namespace) -> int:
     jobs = integer_arg("--jobs", args.jobs, 1, limits.MAX_JOBS) if args.jobs is not None else (os.cpu_count() or 1)
     check_samples = integer_arg("--check-samples", args.check_samples, 0, limits.MAX_SAMPLES)
     out = Path(args.out)
+    if args.controller:
+        if args.complete:
+            raise UserError("--controller and --complete exclude each other")
+        return _build_some(config, args.controller, jobs, args.executor,
+                           BuildSettings(check_samples=check_samples, symmetry=args.symmetry == "on"))  # fmt: skip
     if args.complete:
         if args.force:
             raise UserError("--complete and --force exclude each other (--force rebuilds the whole set)")
@@ -204,6 +214,41 @@ def _say_unpinned(builds) -> None:
     for note in dict.fromkeys(unpinned_note(b.environment) for b in builds):
         if note:
             print(f"uqh-empc build-tables: warning: {note}", file=sys.stderr)
+
+
+def _build_some(config, names: list[str], jobs: int, executor_kind: str, settings) -> int:
+    """``--controller``: build the named controllers (their representatives where they are images)
+    and print each one's summary line; nothing is written."""
+    from uqh_empc.build import BuildError, build_controllers, controllers_of
+
+    known = {f"{loop}-{mode}": (loop, mode) for loop, mode in controllers_of(config)}
+    unknown = [n for n in names if n not in known]
+    if unknown:
+        raise UserError(f"--controller: no controller {unknown[0]!r} in this configuration (it has {', '.join(known)})")
+    which = list(dict.fromkeys(known[n] for n in names))
+    executor, closer = _executor(executor_kind, min(jobs, len(which)))
+    progress = _Progress([f"{loop}-{mode}" for loop, mode in which])
+    try:
+        with quiet_stdout():
+            builds = build_controllers(config, which, settings, executor=executor)
+    except KeyboardInterrupt as exc:
+        progress.close()
+        closer = _stop(closer)
+        print(f"uqh-empc build-tables: {_stopped(exc)}: nothing written", file=sys.stderr)
+        return interrupt_exit(exc)
+    except BuildError as exc:
+        progress.close()
+        print(f"uqh-empc build-tables: build failed: {exc}", file=sys.stderr)
+        return EXIT_FAILED
+    finally:
+        if closer is not None:
+            closer.shutdown() if hasattr(closer, "shutdown") else closer.close()
+    for build in builds:
+        progress.done(build)
+    progress.close()
+    print(f"built {len(builds)} controller(s) in {time.perf_counter() - progress.t0:.1f} s; nothing written "
+          "(a table set holds every controller)", file=sys.stderr)  # fmt: skip
+    return EXIT_OK
 
 
 def _complete(config, out: Path, jobs: int, executor_kind: str) -> int:
