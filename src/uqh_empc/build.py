@@ -21,7 +21,7 @@ import time
 from collections.abc import Callable, Iterator
 from concurrent.futures import Executor
 from contextlib import contextmanager
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -35,7 +35,7 @@ from mpt.query_order import QueryOrderSettings, order_for_queries, sampled_tests
 from mpt.reduce import reduce_partition, subset_partition
 from mpt.active_set import ActiveSetError
 from mpt.symmetry import FundamentalDomain, ProblemMap, SignedPermutation, find_maps, find_orbits, regions_meeting
-from uqh_empc import __version__
+from uqh_empc import __version__, limits
 from uqh_empc.config import Config
 from uqh_empc.environment import build_environment, environment_differences, runs_pinned_blas
 from uqh_empc.loops import loop_spec
@@ -234,11 +234,19 @@ def build_controller(
     spec = mpc_spec(config, loop, mode)
     solver = settings.solver
     if progress is not None:
-        from dataclasses import replace
-
         solver = replace(solver, progress=lambda r, e, q, t: progress(loop, mode, r, t))
+    budget = limits.memory_budget()
+    cap = None  # the regions that fit the memory this machine has free (issue 26: refuse, do not swap)
+    if budget is not None and solver.max_regions is None:
+        cap = max(1, budget // limits.region_bytes(qp.n_theta, qp.n_constraints))
+        solver = replace(solver, max_regions=cap)
     partition = mpt.solve_mpqp(qp, solver)
     timings["solve"] = time.perf_counter() - t0
+    if cap is not None and partition.status == mpt.SolveStatus.REGION_LIMIT:
+        per = limits.region_bytes(qp.n_theta, qp.n_constraints)
+        raise BuildError(f"{loop}-{mode}: stopped at {len(partition)} regions: more would not fit the memory free "
+                         f"for the build ({budget / 1e6:,.1f} MB at about {per / 1e3:.0f} kB per region); build on a "
+                         f"larger machine, or set {limits.ENV_MEMORY_BUDGET}=BYTES to allow more")  # fmt: skip
     if partition.status != mpt.SolveStatus.SOLVED:
         raise BuildError(f"{loop}-{mode}: the mpQP solve ended with {partition.status.name} after {len(partition)} regions")
     norm = partition.normalization

@@ -24,3 +24,47 @@ MAX_JOBS = 1024
 """``--jobs``: worker processes."""
 MAX_SEED = 2**63 - 1
 """``--seed``: numpy's seeds are unbounded, a file name or a JSON integer is not."""
+
+ENV_MEMORY_BUDGET = "UQH_EMPC_MEMORY_BUDGET"
+"""Bytes a controller's build may use for its regions (default: :data:`MEMORY_FRACTION` of the
+memory the system has available when the build starts)."""
+MEMORY_FRACTION = 0.8
+REGION_COPIES = 8
+"""Copies of a region's rows a build holds at once (the store, the reduction, the tree's supports,
+the checks): the estimate of a region's bytes is ``REGION_COPIES * 8 * rows * (n_theta + 1)`` with
+every constraint row counted, an upper bound of the rows a region keeps."""
+
+
+def memory_budget() -> int | None:
+    """The bytes a build may use for its regions: ``$UQH_EMPC_MEMORY_BUDGET``, else
+    :data:`MEMORY_FRACTION` of ``MemAvailable`` (Linux ``/proc/meminfo``), else None (unknown).
+
+    Raises
+    ------
+    ValueError
+        If the variable is set but not a positive integer.
+    """
+    import os
+
+    text = os.environ.get(ENV_MEMORY_BUDGET)
+    if text is not None:
+        try:
+            value = int(text)
+        except ValueError:
+            value = 0
+        if value < 1:
+            raise ValueError(f"{ENV_MEMORY_BUDGET} must be a positive number of bytes; got {text!r}")
+        return value
+    try:
+        with open("/proc/meminfo", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(int(line.split()[1]) * 1024 * MEMORY_FRACTION)
+    except (OSError, ValueError, IndexError):
+        return None
+    return None
+
+
+def region_bytes(n_theta: int, n_rows: int) -> int:
+    """The estimate of one region's bytes in a build (:data:`REGION_COPIES`)."""
+    return REGION_COPIES * 8 * n_rows * (n_theta + 1)

@@ -421,3 +421,19 @@ def test_one_controller_is_built_and_reported_but_not_written(tmp_path):
     assert "nothing written" in lines[-1] and not out.exists()
     one_line_error(run("build-tables", "--config", str(SMALL), "--controller", "attitude-99"), "--controller", "attitude-99")
     one_line_error(run("build-tables", "--controller", "altitude-1", "--complete"), "--complete")
+
+
+def test_a_build_that_would_not_fit_the_memory_is_refused(tmp_path):
+    """Issue 26: a build stops with its estimate once its regions would not fit the memory free for it
+    (here a budget of 300 kB, $UQH_EMPC_MEMORY_BUDGET), instead of growing until the machine swaps."""
+    out = tmp_path / "set"
+    env = {**os.environ, "UQH_EMPC_MEMORY_BUDGET": "300000"}
+    result = subprocess.run([*CLI, "build-tables", "--config", str(SMALL), "--out", str(out), "--jobs", "1", *FAST],
+                            capture_output=True, text=True, env=env, timeout=600)  # fmt: skip
+    assert result.returncode == 1, result.stderr
+    assert "would not fit the memory" in result.stderr and "UQH_EMPC_MEMORY_BUDGET" in result.stderr
+    assert "Traceback" not in result.stderr and not out.exists()
+    env["UQH_EMPC_MEMORY_BUDGET"] = "lots"
+    bad = subprocess.run([*CLI, "build-tables", "--config", str(SMALL), "--out", str(out)], capture_output=True,
+                         text=True, env=env, timeout=600)  # fmt: skip
+    one_line_error(bad, "UQH_EMPC_MEMORY_BUDGET", "'lots'")

@@ -135,6 +135,10 @@ def run(args: argparse.Namespace) -> int:
     from uqh_empc.tables import OutputDirectoryError, check_output_directory
 
     config = _load_config(args.config)
+    try:
+        limits.memory_budget()  # a bad UQH_EMPC_MEMORY_BUDGET is the user's error, before any work
+    except ValueError as exc:
+        raise UserError(str(exc)) from None
     jobs = integer_arg("--jobs", args.jobs, 1, limits.MAX_JOBS) if args.jobs is not None else (os.cpu_count() or 1)
     check_samples = integer_arg("--check-samples", args.check_samples, 0, limits.MAX_SAMPLES)
     out = Path(args.out)
