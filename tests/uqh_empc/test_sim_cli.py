@@ -135,3 +135,23 @@ def test_an_incomplete_table_set_says_how_to_complete_it(capsys, tmp_path):
     (partial / "manifest.json").write_bytes((seed / "manifest.json").read_bytes())
     argv = ["simulate", "--scenario", "S1", "--tables", str(partial)]
     one_line_error(capsys, argv, "11 data files are not built yet: run uqh-empc build-tables --complete")
+
+
+def test_ctrl_c_stops_simulate_within_five_seconds():
+    """Issue 26: an interrupted simulate exits within 5 s with 130 and one line."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    proc = subprocess.Popen([sys.executable, "-m", "uqh_empc.cli", "simulate", "--all", "--controller", "online"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)  # fmt: skip
+    time.sleep(3.0)  # 30 online closed loops take minutes
+    assert proc.poll() is None
+    signalled = time.monotonic()
+    os.killpg(proc.pid, signal.SIGINT)
+    proc.wait(timeout=60)
+    assert time.monotonic() - signalled <= 5.0 and proc.returncode == 130
+    err = proc.stderr.read().decode()
+    assert err.strip().splitlines()[-1] == "uqh-empc simulate: interrupted" and "Traceback" not in err

@@ -163,3 +163,24 @@ def test_quick_mode_and_progress_with_the_time_left(small_set):
     # an explicit --samples or --oracle wins over --quick's
     again = run("verify", "--tables", small_set, "--quick", "--samples", 7, "--controller", "altitude-1", "--json")
     assert again.returncode == 0 and json.loads(again.stdout)["controllers"][0]["samples"] == 7
+
+
+def test_ctrl_c_stops_verify_within_five_seconds(small_set):
+    """Issue 26: an interrupted verify exits within 5 s with 130 and one line (in one process)."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    proc = subprocess.Popen([sys.executable, "-m", "uqh_empc.cli", "verify", "--tables", str(small_set), "--samples",
+                             "200000", "--oracle", "osqp"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            start_new_session=True)  # fmt: skip
+    time.sleep(3.0)  # inside the first controller's samples (200,000 OSQP solves take minutes)
+    assert proc.poll() is None
+    signalled = time.monotonic()
+    os.killpg(proc.pid, signal.SIGINT)
+    proc.wait(timeout=60)
+    assert time.monotonic() - signalled <= 5.0 and proc.returncode == 130
+    err = proc.stderr.read().decode()
+    assert err.strip().splitlines()[-1] == "uqh-empc verify: interrupted" and "Traceback" not in err
