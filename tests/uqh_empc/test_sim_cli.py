@@ -139,19 +139,8 @@ def test_an_incomplete_table_set_says_how_to_complete_it(capsys, tmp_path):
 
 def test_ctrl_c_stops_simulate_within_five_seconds():
     """Issue 26: an interrupted simulate exits within 5 s with 130 and one line."""
-    import os
-    import signal
-    import subprocess
-    import sys
-    import time
+    from interrupt_support import interrupt_after
 
-    proc = subprocess.Popen([sys.executable, "-m", "uqh_empc.cli", "simulate", "--all", "--controller", "online"],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)  # fmt: skip
-    time.sleep(3.0)  # 30 online closed loops take minutes
-    assert proc.poll() is None
-    signalled = time.monotonic()
-    os.killpg(proc.pid, signal.SIGINT)
-    proc.wait(timeout=60)
-    assert time.monotonic() - signalled <= 5.0 and proc.returncode == 130
-    err = proc.stderr.read().decode()
+    status, elapsed, err = interrupt_after(["simulate", "--all", "--controller", "online"], 3.0)  # minutes of work: still running after 3 s
+    assert elapsed <= 5.0 and status == 130
     assert err.strip().splitlines()[-1] == "uqh-empc simulate: interrupted" and "Traceback" not in err

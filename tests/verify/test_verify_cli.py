@@ -166,21 +166,9 @@ def test_quick_mode_and_progress_with_the_time_left(small_set):
 
 
 def test_ctrl_c_stops_verify_within_five_seconds(small_set):
-    """Issue 26: an interrupted verify exits within 5 s with 130 and one line (in one process)."""
-    import os
-    import signal
-    import subprocess
-    import sys
-    import time
+    """Issue 26: an interrupted verify exits within 5 s with 130 and one line."""
+    from interrupt_support import interrupt_after
 
-    proc = subprocess.Popen([sys.executable, "-m", "uqh_empc.cli", "verify", "--tables", str(small_set), "--samples",
-                             "200000", "--oracle", "osqp"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                            start_new_session=True)  # fmt: skip
-    time.sleep(3.0)  # inside the first controller's samples (200,000 OSQP solves take minutes)
-    assert proc.poll() is None
-    signalled = time.monotonic()
-    os.killpg(proc.pid, signal.SIGINT)
-    proc.wait(timeout=60)
-    assert time.monotonic() - signalled <= 5.0 and proc.returncode == 130
-    err = proc.stderr.read().decode()
+    status, elapsed, err = interrupt_after(["verify", "--tables", str(small_set), "--samples", "20000", "--oracle", "osqp"], 3.0)  # minutes of work: still running after 3 s
+    assert elapsed <= 5.0 and status == 130
     assert err.strip().splitlines()[-1] == "uqh-empc verify: interrupted" and "Traceback" not in err

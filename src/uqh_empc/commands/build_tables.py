@@ -129,7 +129,7 @@ class _Progress:
 
 
 def run(args: argparse.Namespace) -> int:
-    from uqh_empc.build import BuildError, BuildSettings, build_table_set, controllers_of
+    from uqh_empc.build import BuildSettings, build_table_set, controllers_of
     from uqh_empc.commands.info import print_summary
     from uqh_empc.runtime.tables import load_tables
     from uqh_empc.tables import OutputDirectoryError, check_output_directory
@@ -160,33 +160,16 @@ def run(args: argparse.Namespace) -> int:
     names = [f"{loop}-{mode}" for loop, mode in controllers_of(config)]
     executor, closer = _executor(args.executor, jobs)
     progress = _Progress(names)
-    try:
-        with quiet_stdout():
-            path, builds = build_table_set(
-                config, out, settings, executor=executor,
-                on_progress=progress.update if executor is None else None, on_done=progress.done,
-            )  # fmt: skip
-    except KeyboardInterrupt as exc:  # Ctrl-C or SIGTERM before the set was committed
-        progress.close()
-        closer = _stop(closer)
-        kept = f"{out} kept as it was" if out.exists() else f"{out} not created"
-        print(f"uqh-empc build-tables: {_stopped(exc)}: no table set written; {kept}", file=sys.stderr)
-        return interrupt_exit(exc)
-    except BuildError as exc:
-        progress.close()
-        print(f"uqh-empc build-tables: build failed: {exc}", file=sys.stderr)
-        return EXIT_FAILED
-    except Exception as exc:
-        from concurrent.futures.process import BrokenProcessPool
-
-        progress.close()
-        if isinstance(exc, BrokenProcessPool):
-            print("uqh-empc build-tables: a build worker died; no table set was written", file=sys.stderr)
-            return EXIT_FAILED
-        raise
-    finally:
-        if closer is not None:
-            closer.shutdown() if hasattr(closer, "shutdown") else closer.close()
+    kept = f"{out} kept as it was" if out.exists() else f"{out} not created"
+    result, status = _guarded(
+        lambda: build_table_set(config, out, settings, executor=executor,
+                                on_progress=progress.update if executor is None else None, on_done=progress.done),
+        closer, progress, interrupted=f"no table set written; {kept}", failed="build failed: ",
+        died="a build worker died; no table set was written",
+    )  # fmt: skip
+    if status is not None:
+        return status
+    path, builds = result
     with uninterruptible():  # the set is committed: report it (a late Ctrl-C does not make it "interrupted")
         progress.close()
         total = time.perf_counter() - progress.t0
@@ -198,6 +181,37 @@ def run(args: argparse.Namespace) -> int:
 
 def _stopped(exc: KeyboardInterrupt) -> str:
     return "terminated" if isinstance(exc, Terminated) else "interrupted"
+
+
+def _guarded(work, closer, progress: _Progress, interrupted: str, failed: str, died: str | None = None):
+    """``(work(), None)``, or ``(None, exit status)`` after an interrupt (the executor stopped at once,
+    one line: ``interrupted``), a :class:`BuildError` (``failed`` and the error) or a dead worker
+    (``died``); the executor is shut down in every case."""
+    from concurrent.futures.process import BrokenProcessPool
+
+    from uqh_empc.build import BuildError
+
+    try:
+        with quiet_stdout():
+            return work(), None
+    except KeyboardInterrupt as exc:  # Ctrl-C or SIGTERM before anything was committed
+        progress.close()
+        closer = _stop(closer)
+        print(f"uqh-empc build-tables: {_stopped(exc)}: {interrupted}", file=sys.stderr)
+        return None, interrupt_exit(exc)
+    except BuildError as exc:
+        progress.close()
+        print(f"uqh-empc build-tables: {failed}{exc}", file=sys.stderr)
+        return None, EXIT_FAILED
+    except BrokenProcessPool:
+        progress.close()
+        if died is None:
+            raise
+        print(f"uqh-empc build-tables: {died}", file=sys.stderr)
+        return None, EXIT_FAILED
+    finally:
+        if closer is not None:
+            closer.shutdown() if hasattr(closer, "shutdown") else closer.close()
 
 
 def _stop(closer):
@@ -223,7 +237,7 @@ def _say_unpinned(builds) -> None:
 def _build_some(config, names: list[str], jobs: int, executor_kind: str, settings) -> int:
     """``--controller``: build the named controllers (their representatives where they are images)
     and print each one's summary line; nothing is written."""
-    from uqh_empc.build import BuildError, build_controllers, controllers_of
+    from uqh_empc.build import build_controllers, controllers_of
 
     known = {f"{loop}-{mode}": (loop, mode) for loop, mode in controllers_of(config)}
     unknown = [n for n in names if n not in known]
@@ -232,21 +246,10 @@ def _build_some(config, names: list[str], jobs: int, executor_kind: str, setting
     which = list(dict.fromkeys(known[n] for n in names))
     executor, closer = _executor(executor_kind, min(jobs, len(which)))
     progress = _Progress([f"{loop}-{mode}" for loop, mode in which])
-    try:
-        with quiet_stdout():
-            builds = build_controllers(config, which, settings, executor=executor)
-    except KeyboardInterrupt as exc:
-        progress.close()
-        closer = _stop(closer)
-        print(f"uqh-empc build-tables: {_stopped(exc)}: nothing written", file=sys.stderr)
-        return interrupt_exit(exc)
-    except BuildError as exc:
-        progress.close()
-        print(f"uqh-empc build-tables: build failed: {exc}", file=sys.stderr)
-        return EXIT_FAILED
-    finally:
-        if closer is not None:
-            closer.shutdown() if hasattr(closer, "shutdown") else closer.close()
+    builds, status = _guarded(lambda: build_controllers(config, which, settings, executor=executor), closer, progress,
+                              interrupted="nothing written", failed="build failed: ")  # fmt: skip
+    if status is not None:
+        return status
     for build in builds:
         progress.done(build)
     progress.close()
@@ -257,7 +260,7 @@ def _build_some(config, names: list[str], jobs: int, executor_kind: str, setting
 
 def _complete(config, out: Path, jobs: int, executor_kind: str) -> int:
     """``--complete``: build the missing data files of the set in ``out``."""
-    from uqh_empc.build import BuildError, complete_table_set, missing_controllers
+    from uqh_empc.build import complete_table_set, missing_controllers
     from uqh_empc.commands.info import print_summary
     from uqh_empc.runtime.tables import TableError, load_tables
 
@@ -269,22 +272,10 @@ def _complete(config, out: Path, jobs: int, executor_kind: str) -> int:
     if todo:
         executor, closer = _executor(executor_kind, min(jobs, len(todo)))
         progress = _Progress([f"{loop}-{mode}" for loop, mode in todo])
-        try:
-            with quiet_stdout():
-                complete_table_set(config, out, executor=executor, on_done=progress.done)
-        except KeyboardInterrupt as exc:
-            progress.close()
-            closer = _stop(closer)
-            print(f"uqh-empc build-tables: {_stopped(exc)}: the files written before it are kept (each whole)",
-                  file=sys.stderr)  # fmt: skip
-            return interrupt_exit(exc)
-        except BuildError as exc:
-            progress.close()
-            print(f"uqh-empc build-tables: {exc}", file=sys.stderr)
-            return EXIT_FAILED
-        finally:
-            if closer is not None:
-                closer.shutdown() if hasattr(closer, "shutdown") else closer.close()
+        _, status = _guarded(lambda: complete_table_set(config, out, executor=executor, on_done=progress.done), closer,
+                             progress, interrupted="the files written before it are kept (each whole)", failed="")  # fmt: skip
+        if status is not None:
+            return status
         progress.close()
     try:
         tables = load_tables(out)

@@ -63,6 +63,10 @@ _F8 = np.dtype(np.float64)
 _real_array = real_array
 
 
+_LOCATE_BYTES = 64 * 2**20
+"""The row values :meth:`ControllerTable.locate_regions` holds at once (points are taken in chunks)."""
+
+
 def manifest_checksum(manifest: dict[str, Any]) -> str:
     """sha256 of the canonical JSON of every manifest key except ``checksum``."""
     body = {k: v for k, v in manifest.items() if k != "checksum"}
@@ -296,13 +300,16 @@ class ControllerTable(TableBase):
         t = self.domain.into(self.unit(np.atleast_2d(_real_array(theta))))[0]
         refs = a["region_rows"]
         rows = a["hyperplanes"][np.abs(refs) - 1] * np.where(refs > 0, 1.0, -1.0)[:, None]
-        viol = t @ rows[:, :-1].T - rows[:, -1]  # (P, Q)
         ro = a["region_offsets"]
         first = np.full(t.shape[0], -1, dtype=np.int64)
-        for r in range(ro.shape[0] - 1):
-            lo, hi = ro[r], ro[r + 1]
-            hit = (first < 0) & (np.max(viol[:, lo:hi], axis=1, initial=-np.inf) <= tol)
-            first[hit] = r
+        chunk = max(1, _LOCATE_BYTES // (8 * max(rows.shape[0], 1)))  # points per pass: bounded memory
+        for start in range(0, t.shape[0], chunk):
+            viol = t[start : start + chunk] @ rows[:, :-1].T - rows[:, -1]  # (points, Q)
+            found = first[start : start + chunk]  # a view: filled in place
+            for r in range(ro.shape[0] - 1):
+                lo, hi = ro[r], ro[r + 1]
+                hit = (found < 0) & (np.max(viol[:, lo:hi], axis=1, initial=-np.inf) <= tol)
+                found[hit] = r
         return first
 
 class TableSet:

@@ -1,0 +1,22 @@
+"""Interrupting a CLI command the way a terminal does (shared by the verify and simulate tests)."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+
+def interrupt_after(argv: list[str], seconds: float) -> tuple[int, float, str]:
+    """Run ``uqh-empc ARGV`` in its own session, send SIGINT to its process group after ``seconds``
+    (it must still run), and return ``(exit status, seconds from the signal to the exit, stderr)``."""
+    proc = subprocess.Popen([sys.executable, "-m", "uqh_empc.cli", *argv], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, start_new_session=True)  # fmt: skip
+    time.sleep(seconds)
+    assert proc.poll() is None, "the command ended before it could be interrupted"
+    signalled = time.monotonic()
+    os.killpg(proc.pid, signal.SIGINT)
+    proc.wait(timeout=60)
+    return proc.returncode, time.monotonic() - signalled, proc.stderr.read().decode(errors="replace")
