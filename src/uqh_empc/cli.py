@@ -7,12 +7,13 @@ only when it runs. User errors exit with status 2 and one line on stderr, never 
 
 from __future__ import annotations
 
+import os
 import sys
 from collections.abc import Sequence
 from importlib import import_module
 
-from uqh_empc.commands._common import (EXIT_FAILED, EXIT_OK, EXIT_USAGE, Parser, Terminated, UserError,
-                                      interrupt_exit, terminate_as_interrupt)
+from uqh_empc.commands._common import (EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, EXIT_TERMINATED, EXIT_USAGE, Parser,
+                                      Terminated, UserError, interrupt_exit, terminate_as_interrupt)
 
 __all__ = ["COMMANDS", "EXIT_FAILED", "EXIT_OK", "EXIT_USAGE", "build_parser", "main"]
 
@@ -87,5 +88,20 @@ def _silence_stdout() -> None:
         pass
 
 
+def entry() -> None:
+    """The console script: :func:`main`, then exit. After an interrupt (exit 130 or 143, its line
+    printed, every file committed or untouched) the process leaves at once, without waiting for
+    worker threads still inside a task (a thread pool's shutdown would wait for them)."""
+    code = main()
+    if code in (EXIT_INTERRUPTED, EXIT_TERMINATED):
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except (OSError, ValueError):
+                pass
+        os._exit(code)
+    sys.exit(code)
+
+
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    entry()
