@@ -9,11 +9,18 @@ import sys
 import time
 
 
+def default_sigint() -> None:
+    """``preexec_fn`` of an interrupted child: SIGINT back to its default action. A command started
+    by a shell in the background inherits SIGINT ignored, and Python then never raises
+    ``KeyboardInterrupt`` in it (the test would wait for the command to end)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def interrupt_after(argv: list[str], seconds: float) -> tuple[int, float, str]:
     """Run ``uqh-empc ARGV`` in its own session, send SIGINT to its process group after ``seconds``
     (it must still run), and return ``(exit status, seconds from the signal to the exit, stderr)``."""
     proc = subprocess.Popen([sys.executable, "-m", "uqh_empc.cli", *argv], stdout=subprocess.DEVNULL,
-                            stderr=subprocess.PIPE, start_new_session=True)  # fmt: skip
+                            stderr=subprocess.PIPE, start_new_session=True, preexec_fn=default_sigint)  # fmt: skip
     time.sleep(seconds)
     assert proc.poll() is None, "the command ended before it could be interrupted"
     signalled = time.monotonic()

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import pytest
 
+from interrupt_support import default_sigint
 from uqh_empc.runtime import load_tables
 from uqh_empc.runtime import tableformat as fmt
 
@@ -249,7 +250,8 @@ def test_an_interrupt_stops_the_build_within_five_seconds(small_set, tmp_path, w
     target = _copy_set(out, tmp_path / "kept")
     before = files_of(target)
     proc = subprocess.Popen([*CLI, "build-tables", "--config", str(LONG), "--out", str(target), "--force", "--jobs", "2",
-                             *FAST], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)  # fmt: skip
+                             *FAST], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True,
+                            preexec_fn=default_sigint)  # fmt: skip
     if when == "starting":
         time.sleep(0.5)  # importing or planning: any moment before the workers report
         seen = []
@@ -281,7 +283,8 @@ def test_ctrl_c_during_the_seed_build_returns_at_once(tmp_path):
     target = tmp_path / "new"
     for _ in range(3):
         proc = subprocess.Popen([*CLI, "build-tables", "--out", str(target), "--jobs", "2"], stdout=subprocess.DEVNULL,
-                                stderr=subprocess.PIPE, start_new_session=True)  # fmt: skip
+                                stderr=subprocess.PIPE, start_new_session=True,
+                            preexec_fn=default_sigint)  # fmt: skip
         time.sleep(8.0)
         assert proc.poll() is None
         signalled = time.monotonic()
