@@ -159,6 +159,8 @@ class QPOracle:
         def solve(theta: np.ndarray) -> QPSolution:
             solver.update(q=p.f + p.F @ theta, u=p.w + p.S @ theta)
             res = solver.solve(raise_error=False)
+            if res.info.status_val == int(osqp.SolverStatus.OSQP_SIGINT):  # OSQP took the user's Ctrl-C for itself
+                raise KeyboardInterrupt
             if res.info.status_val not in (1, 2):  # solved, solved inaccurate
                 infeasible = res.info.status_val in (-3, 3)  # (inaccurate) infeasible
                 return QPSolution(np.full(p.n_z, np.nan), np.full(p.n_constraints, np.nan), False, infeasible)

@@ -99,6 +99,12 @@ class OnlineStatus(IntEnum):
     FAILED = 4
 
 
+def _osqp_sigint() -> int:
+    from osqp import SolverStatus
+
+    return int(SolverStatus.OSQP_SIGINT)
+
+
 def _status(status_val: int) -> OnlineStatus:
     from osqp import SolverStatus
 
@@ -235,6 +241,10 @@ class OnlineMPC:
         b = prob.w + prob.S @ theta
         self._solver.update(q=q, u=b)
         result = self._solver.solve(raise_error=False)
+        if result.info.status_val == _osqp_sigint():
+            # OSQP takes SIGINT for itself while it solves (its own handler, restored after): the
+            # user's Ctrl-C ends this solve, then the command, as anywhere else
+            raise KeyboardInterrupt
         status = _status(result.info.status_val)
         solved = status in (OnlineStatus.SOLVED, OnlineStatus.SOLVED_INACCURATE)
         z = np.array(result.x, dtype=np.float64) if solved else np.full(prob.n_z, np.nan)
