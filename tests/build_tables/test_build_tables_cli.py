@@ -55,7 +55,9 @@ def small_set(tmp_path_factory):
 def test_build_prints_progress_and_the_summary_table(small_set):
     out, result = small_set
     lines = result.stderr.splitlines()
-    # not a terminal: one summary line per controller, then where the set went
+    # not a terminal: a first line at once (issue 26: progress within the first seconds), one summary
+    # line per controller, then where the set went
+    assert lines[0].startswith("uqh-empc build-tables: building 3 controllers into ") and "2 worker(s)" in lines[0]
     for name in ("attitude-1", "altitude-1", "altitude-2"):
         assert any(line.startswith(f"{name}: ") and "regions" in line for line in lines), result.stderr
     assert result.stdout.splitlines()[0].split()[:3] == ["controller", "group", "regions"]

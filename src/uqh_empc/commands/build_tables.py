@@ -160,6 +160,10 @@ def run(args: argparse.Namespace) -> int:
     names = [f"{loop}-{mode}" for loop, mode in controllers_of(config)]
     executor, closer = _executor(args.executor, jobs)
     progress = _Progress(names)
+    if not progress.tty:  # a sign of life at once: the controllers report only as they finish
+        workers = jobs if executor is not None else 1
+        print(f"uqh-empc build-tables: building {len(names)} controllers into {out} with {workers} worker(s); "
+              "a line per controller as it finishes", file=sys.stderr, flush=True)  # fmt: skip
     kept = f"{out} kept as it was" if out.exists() else f"{out} not created"
     result, status = _guarded(
         lambda: build_table_set(config, out, settings, executor=executor,
