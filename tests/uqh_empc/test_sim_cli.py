@@ -141,6 +141,8 @@ def test_ctrl_c_stops_simulate_within_five_seconds():
     """Issue 26: an interrupted simulate exits within 5 s with 130 and one line."""
     from interrupt_support import interrupt_after
 
-    status, elapsed, err = interrupt_after(["simulate", "--all", "--controller", "online"], 3.0)  # minutes of work: still running after 3 s
+    # 30 closed loops of the online controller (it prints nothing before the end): minutes of work by its
+    # size on any machine, so 3 s in it is at work
+    status, elapsed, err = interrupt_after(["simulate", "--all", "--controller", "online"], seconds=3.0)
     assert elapsed <= 5.0 and status == 130
     assert err.strip().splitlines()[-1] == "uqh-empc simulate: interrupted" and "Traceback" not in err

@@ -169,6 +169,8 @@ def test_ctrl_c_stops_verify_within_five_seconds(small_set):
     """Issue 26: an interrupted verify exits within 5 s with 130 and one line."""
     from interrupt_support import interrupt_after
 
-    status, elapsed, err = interrupt_after(["verify", "--tables", str(small_set), "--samples", "20000", "--oracle", "osqp"], 3.0)  # minutes of work: still running after 3 s
+    # 20,000 OSQP samples per controller: after the first controller's line the next two are at work
+    status, elapsed, err = interrupt_after(["verify", "--tables", str(small_set), "--samples", "20000", "--oracle", "osqp"],
+                                           line=": 20000 samples, ")  # fmt: skip
     assert elapsed <= 5.0 and status == 130
     assert err.strip().splitlines()[-1] == "uqh-empc verify: interrupted" and "Traceback" not in err
