@@ -689,7 +689,9 @@ def test_a_killed_worker_leaves_no_partial_set(small_set, tmp_path, previous):
             proc.kill()
             proc.wait()
     assert proc.returncode == cli.EXIT_FAILED, stderr
-    assert stderr.strip().splitlines() == ["uqh-empc build-tables: a build worker died; no table set was written"], stderr
+    lines = stderr.strip().splitlines()  # the start line, then the one line of the failure
+    assert len(lines) == 2 and lines[0].startswith("uqh-empc build-tables: building "), stderr
+    assert lines[1] == "uqh-empc build-tables: a build worker died; no table set was written", stderr
     assert stdout == ""
     assert sorted(p.name for p in tmp_path.iterdir()) == (["set"] if previous else [])  # no temporary sibling
     if previous:
