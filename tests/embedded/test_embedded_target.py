@@ -14,14 +14,14 @@ and the host harnesses of ``benchmarks/``, the double tick with the numpy contro
 
 from __future__ import annotations
 
-import importlib.util
 import os
 import shutil
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+
+from benchmark_modules import benchmark_module
 
 ROOT = Path(__file__).resolve().parents[2]
 BENCHMARKS = ROOT / "benchmarks"
@@ -31,18 +31,7 @@ CODE_MEMORY = 4 * 1024 * 1024  # the boards' ZBT SSRAM1 (benchmarks/embedded/mps
 
 
 def _module(name: str):
-    path = BENCHMARKS / f"{name}.py"
-    if not path.exists():
-        pytest.skip(f"{path} is not in this checkout")
-    if str(BENCHMARKS) not in sys.path:
-        sys.path.insert(0, str(BENCHMARKS))  # the scripts import each other
-    if name in sys.modules:
-        return sys.modules[name]
-    spec = importlib.util.spec_from_file_location(name, path)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[name] = module
-    spec.loader.exec_module(module)
-    return module
+    return benchmark_module(name)
 
 
 @pytest.fixture(scope="module")

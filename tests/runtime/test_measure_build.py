@@ -9,13 +9,13 @@ small symmetric set (tests/symmetric.toml), both representations.
 
 from __future__ import annotations
 
-import importlib.util
 import shutil
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+
+from benchmark_modules import benchmark_module
 
 from uqh_empc.export_c import export_c
 from uqh_empc.runtime import load_tables
@@ -26,16 +26,7 @@ SEED = 20261224
 
 
 def _module(name: str):
-    path = BENCHMARKS / f"{name}.py"
-    if not path.exists():
-        pytest.skip(f"{path} is not in this checkout")
-    if str(BENCHMARKS) not in sys.path:
-        sys.path.insert(0, str(BENCHMARKS))  # the scripts import each other
-    spec = importlib.util.spec_from_file_location(name, path)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[name] = module
-    spec.loader.exec_module(module)
-    return module
+    return benchmark_module(name)
 
 
 @pytest.fixture(scope="module")
