@@ -35,6 +35,28 @@ the checks): the estimate of a region's bytes is ``REGION_COPIES * 8 * rows * (n
 every constraint row counted, an upper bound of the rows a region keeps."""
 
 
+def positive_int_env(name: str) -> int | None:
+    """The positive integer in the environment variable ``name`` (None when unset or empty).
+
+    Raises
+    ------
+    ValueError
+        If it is set but not a positive integer (the message names the variable and the value).
+    """
+    import os
+
+    raw = os.environ.get(name, "").strip()
+    if not raw:
+        return None
+    try:
+        value = int(raw)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise ValueError(f"{name} must be a positive integer; got {raw!r}")
+    return value
+
+
 def memory_budget() -> int | None:
     """The bytes a build may use for its regions: ``$UQH_EMPC_MEMORY_BUDGET``, else
     :data:`MEMORY_FRACTION` of ``MemAvailable`` (Linux ``/proc/meminfo``), else None (unknown).
@@ -44,17 +66,9 @@ def memory_budget() -> int | None:
     ValueError
         If the variable is set but not a positive integer.
     """
-    import os
-
-    text = os.environ.get(ENV_MEMORY_BUDGET)
-    if text is not None:
-        try:
-            value = int(text)
-        except ValueError:
-            value = 0
-        if value < 1:
-            raise ValueError(f"{ENV_MEMORY_BUDGET} must be a positive number of bytes; got {text!r}")
-        return value
+    explicit = positive_int_env(ENV_MEMORY_BUDGET)
+    if explicit is not None:
+        return explicit
     try:
         with open("/proc/meminfo", encoding="ascii") as fh:
             for line in fh:

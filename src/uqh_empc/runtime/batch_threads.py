@@ -9,7 +9,7 @@ the output arrays.
 The number of threads is ``$UQH_EMPC_THREADS`` when set (``1`` keeps every batch on the calling
 thread), else the CPUs this process may run on. A batch is split only when every share has at
 least :data:`MIN_SHARE` parameters: below that the pool's hand-off costs more than it saves.
-Stdlib only; the pool is created on the first split batch, not at import.
+Stdlib only (and :mod:`uqh_empc.limits`); the pool is created on the first split batch, not at import.
 """
 
 from __future__ import annotations
@@ -18,6 +18,8 @@ import os
 import threading
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
+
+from uqh_empc.limits import positive_int_env
 
 __all__ = ["ENV_THREADS", "MIN_SHARE", "batch_threads", "run_split"]
 
@@ -40,14 +42,8 @@ def batch_threads() -> int:
     ValueError
         ``UQH_EMPC_THREADS`` is set but not a positive integer.
     """
-    raw = os.environ.get(ENV_THREADS, "").strip()
-    if raw:
-        try:
-            n = int(raw)
-        except ValueError:
-            n = 0
-        if n < 1:
-            raise ValueError(f"{ENV_THREADS} must be a positive integer; got {raw!r}")
+    n = positive_int_env(ENV_THREADS)
+    if n is not None:
         return n
     try:
         return max(1, len(os.sched_getaffinity(0)))
